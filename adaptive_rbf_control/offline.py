@@ -1,0 +1,151 @@
+"""Run a scenario without ROS, with the same objects and arithmetic as the loop over DDS.
+
+Each controller period k, at t_k = k * period (integer nanoseconds):
+
+1. the simulator's state goes through the same ``JointState`` fields the ``state`` topic
+   carries (``to_joint_state`` / ``from_joint_state``),
+2. the controller gets t_k, the measured dt (:func:`factory.tick_dt`), its input and the
+   reference sampled at t_k, and returns the effort,
+3. the simulator integrates one period with that effort held (zero-order hold).
+
+That is the order of the lockstep loop (simulator -> state -> controller -> effort ->
+simulator), so an offline run and a lockstep run over DDS give the same numbers.
+"""
+
+from dataclasses import dataclass, field
+from typing import Callable, Optional
+
+import numpy as np
+
+from adaptive_rbf_control import factory, metrics
+from adaptive_rbf_control.config import Scenario
+
+
+@dataclass
+class RunResult:
+    """The time series of one run, one row per controller tick.
+
+    Attributes
+    ----------
+    t : ndarray, shape (K,)
+        Tick times (s).
+    output : ndarray, shape (K, m)
+        The plant's outputs y at each tick, as the controller saw them.
+    reference : ndarray, shape (K, m)
+        The desired outputs y_d.
+    effort : ndarray, shape (K, inputs)
+        The effort applied over the following period.
+    internals : ndarray, shape (K, len(internal_names))
+        The controller's internals (e, r, u1, u2, f_hat, g_hat, weight norms, ...).
+    state : ndarray, shape (K, states)
+        The plant's physical state.
+    """
+
+    scenario: str
+    law: str
+    t: np.ndarray
+    output: np.ndarray
+    reference: np.ndarray
+    effort: np.ndarray
+    internals: np.ndarray
+    internal_names: tuple
+    state: np.ndarray
+    output_names: tuple = field(default=())
+    state_names: tuple = field(default=())
+
+    @property
+    def error(self) -> np.ndarray:
+        """Return the tracking error e = y_d - y, shape (K, m)."""
+        return self.reference - self.output
+
+
+def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
+                progress: Optional[Callable[[float], None]] = None,
+                progress_every_s: float = 1.0) -> RunResult:
+    """Run ``scenario`` for ``duration_s`` simulated seconds (default: its ``duration_s``).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`adaptive_rbf_control.config.load_scenario`.
+    duration_s : float, optional
+        Simulated time; the scenario's own by default.
+    progress : callable, optional
+        Called with the simulated time every ``progress_every_s`` simulated seconds.
+
+    Raises
+    ------
+    ValueError
+        If the controller and the simulator run at different rates (the lockstep loop needs
+        one period), or the plant leaves its valid region.
+    """
+    plant = factory.make_plant(scenario.plant)
+    controller = factory.make_controller(scenario.controller, plant)
+    controller_input = factory.controller_input(scenario.controller, plant)
+    reference = factory.make_reference(scenario.reference, plant)
+    simulator = factory.make_simulator(scenario.simulator, plant)
+    nominal_ns = factory.period_ns(scenario.controller['rate_hz'])
+    if factory.period_ns(scenario.simulator['rate_hz']) != nominal_ns:
+        raise ValueError('%s: controller rate_hz (%g) and %s rate_hz (%g) must be equal' % (
+            scenario.path, scenario.controller['rate_hz'], scenario.simulator_name,
+            scenario.simulator['rate_hz']))
+    duration_s = scenario.scenario['duration_s'] if duration_s is None else duration_s
+    steps = int(round(duration_s * factory.NS_PER_S / nominal_ns))
+    report_every = max(1, int(round(progress_every_s * factory.NS_PER_S / nominal_ns)))
+
+    m = plant.n_outputs
+    names = tuple(controller.internal_names)
+    t = np.empty(steps)
+    output = np.empty((steps, m))
+    desired = np.empty((steps, m))
+    effort = np.empty((steps, plant.n_inputs))
+    internals = np.empty((steps, len(names)))
+    state = np.empty((steps, plant.n_states))
+    previous_ns = None
+    applied = np.zeros(plant.n_inputs)
+    for k in range(steps):
+        t_ns = simulator.t_ns
+        position, velocity = plant.to_joint_state(simulator.state, applied)
+        measured = plant.from_joint_state(position, velocity)
+        now = factory.seconds(t_ns)
+        sample = reference.sample(now)
+        result = controller.step(now, factory.tick_dt(t_ns, previous_ns, nominal_ns),
+                                 controller_input(measured), sample)
+        previous_ns = t_ns
+        t[k] = now
+        output[k] = plant.output(measured)
+        desired[k] = sample[:, 0]
+        effort[k] = result.effort
+        internals[k] = result.internals
+        state[k] = measured
+        applied = np.array(result.effort, dtype=float)
+        simulator.advance(applied)
+        if progress is not None and (k + 1) % report_every == 0:
+            progress(factory.seconds(simulator.t_ns))
+    return RunResult(scenario=scenario.name, law=scenario.controller['law'], t=t,
+                     output=output, reference=desired, effort=effort, internals=internals,
+                     internal_names=names, state=state, output_names=tuple(plant.output_names),
+                     state_names=tuple(plant.state_names))
+
+
+def summarise(result: RunResult, rms_after_s: float) -> dict:
+    """Return the run's figures: RMS error per output (whole run and after adaptation), peaks.
+
+    The "after adaptation" RMS is taken over t >= ``rms_after_s``; the paper does not say how
+    its RMS was taken, so both are reported.
+    """
+    error = result.error
+    after = result.t >= rms_after_s
+    return {
+        'scenario': result.scenario,
+        'law': result.law,
+        'outputs': list(result.output_names),
+        'rms': [float(metrics.rms(error[:, j])) for j in range(error.shape[1])],
+        'rms_after': [float(metrics.rms(error[after, j])) for j in range(error.shape[1])],
+        'rms_after_s': rms_after_s,
+        'peak_error': [float(metrics.peak(error[:, j])) for j in range(error.shape[1])],
+        'peak_effort': [float(metrics.peak(result.effort[:, i]))
+                        for i in range(result.effort.shape[1])],
+        'duration_s': float(result.t[-1] - result.t[0]) if len(result.t) else 0.0,
+        'ticks': int(len(result.t)),
+    }

@@ -1,0 +1,143 @@
+"""``make paper``: run every scenario of the paper, print the table, write JSON and figures.
+
+Usage::
+
+    paper [--out runs/paper] [--only NAME ...] [--duration S]
+
+For each scenario file in ``config/`` it runs the scenario with the offline runner (the same
+controller object and arithmetic as the ROS loop), prints one row per scenario — law, RMS
+error per output over the whole run and after adaptation, peak |u|, the paper's figure — and
+writes ``results.json`` (a list of objects with ``scenario``, ``law``, ``rms``, ``rms_after``,
+``paper_rms``, ...) and PNG figures like the paper's Figs. 3-9 into ``--out``.
+"""
+
+import argparse
+import json
+from pathlib import Path
+import sys
+from typing import List, Optional, Sequence
+
+from adaptive_rbf_control import figures
+from adaptive_rbf_control.config import ConfigError, load_scenario, scenario_files
+from adaptive_rbf_control.offline import run_offline, RunResult, summarise
+
+
+def format_table(rows: Sequence[dict]) -> str:
+    """Return the results as a Markdown table (one line per scenario)."""
+    def numbers(values):
+        return ', '.join('%.2g' % v for v in values) if any(values) else '-'
+
+    lines = ['| scenario | law | RMS e (whole run) | RMS e (t >= after) | after (s) | '
+             'peak abs(u) | paper RMS | figure |',
+             '|---|---|---|---|---|---|---|---|']
+    for row in rows:
+        lines.append('| %s | %s | %s | %s | %g | %s | %s | %s |' % (
+            row['scenario'], row['law'], numbers(row['rms']), numbers(row['rms_after']),
+            row['rms_after_s'], numbers(row['peak_effort']), numbers(row['paper_rms']),
+            row['figure'] or '-'))
+    return '\n'.join(lines)
+
+
+class Progress:
+    """Print how far in simulated time a scenario is, on stderr."""
+
+    def __init__(self, label: str, duration_s: float) -> None:
+        self.label = label
+        self.duration_s = duration_s
+        self.tty = sys.stderr.isatty()
+        self.next_line = 0.25
+
+    def __call__(self, t: float) -> None:
+        """Report simulated time ``t``."""
+        if self.tty:
+            print('\r%s: t = %.1f / %.1f s' % (self.label, t, self.duration_s), end='',
+                  file=sys.stderr, flush=True)
+        elif t >= self.next_line * self.duration_s:
+            print('%s: t = %.1f / %.1f s' % (self.label, t, self.duration_s), file=sys.stderr,
+                  flush=True)
+            self.next_line += 0.25
+
+    def done(self) -> None:
+        """End the progress line."""
+        if self.tty:
+            print(file=sys.stderr)
+
+
+def disturbance_events(scenario) -> list:
+    """Return (time, label) of the scenario's output disturbances, for the figures."""
+    sim = scenario.simulator
+    return [(time, '%s %g' % (kind, magnitude)) for kind, time, magnitude in zip(
+        sim['disturbance_kinds'], sim['disturbance_times_s'], sim['disturbance_magnitudes'])
+        if kind != 'none']
+
+
+def run_all(paths: Sequence[Path], out: Path, duration_s: Optional[float] = None) -> List[dict]:
+    """Run the scenarios, write results.json and the figures into ``out``; return the rows."""
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    results = {}
+    for index, path in enumerate(paths, start=1):
+        scenario = load_scenario(path)
+        duration = scenario.scenario['duration_s'] if duration_s is None else duration_s
+        progress = Progress('[%d/%d] %s' % (index, len(paths), scenario.name), duration)
+        result = run_offline(scenario, duration_s=duration, progress=progress)
+        progress.done()
+        row = summarise(result, scenario.scenario['rms_after_s'])
+        row.update(paper_rms=scenario.scenario['paper_rms'], figure=scenario.scenario['figure'],
+                   description=scenario.scenario['description'])
+        rows.append(row)
+        results[scenario.name] = (scenario, result)
+        figures.plot_run(result, out / ('%s.png' % scenario.name),
+                         title=scenario.scenario['description'],
+                         events=disturbance_events(scenario))
+    _comparisons(results, out)
+    (out / 'results.json').write_text(json.dumps(rows, indent=2) + '\n')
+    return rows
+
+
+def _comparisons(results: dict, out: Path) -> None:
+    """Draw the paper's adaptive-versus-LQR figures when both MEMS runs are there."""
+    pair = [results[name] for name in ('mems_adaptive', 'mems_lqr') if name in results]
+    if len(pair) != 2:
+        return
+    runs: List[RunResult] = [result for _, result in pair]
+    events = disturbance_events(pair[0][0])
+    figures.plot_compare(runs, out / 'fig5_mems_adaptive_vs_lqr.png', state='charge',
+                         title='MEMS actuator: gap and charge, step output disturbance (Fig. 5)',
+                         events=events)
+    sine = [time for time, label in events if label.startswith('sine')]
+    if sine:
+        figures.plot_compare(runs, out / 'fig7_mems_sine_disturbance.png',
+                             window=(sine[0] - 0.5, sine[0] + 4.5), events=events,
+                             title='MEMS actuator: sine output disturbance (Fig. 7)')
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point of ``paper``."""
+    parser = argparse.ArgumentParser(prog='paper', description=__doc__.split('\n')[0])
+    parser.add_argument('--out', type=Path, default=Path('runs/paper'),
+                        help='directory for results.json and the figures')
+    parser.add_argument('--only', nargs='*', default=None, metavar='NAME',
+                        help='scenario names (file stems) to run; all by default')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='simulated seconds of every run (default: each scenario\'s own)')
+    args = parser.parse_args(argv)
+    paths = scenario_files()
+    if args.only:
+        unknown = sorted(set(args.only) - {p.stem for p in paths})
+        if unknown:
+            parser.error('unknown scenario %s; known: %s' % (
+                ', '.join(unknown), ', '.join(p.stem for p in paths)))
+        paths = [p for p in paths if p.stem in args.only]
+    try:
+        rows = run_all(paths, args.out, args.duration)
+    except (ConfigError, ValueError) as error:
+        print('paper: %s' % error, file=sys.stderr)
+        return 1
+    print(format_table(rows))
+    print('\nwrote %s and %d figures' % (args.out / 'results.json', len(rows)))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,309 @@
+"""Every node's parameters: name, type, default, range, description and whether it is read-only.
+
+One table per executable. The ROS nodes declare their parameters from these tables (with a
+``ParameterDescriptor`` carrying the description and range), and the offline runner validates a
+scenario's YAML section against the same table, so a value that a node would reject is rejected
+offline with the same reason. Importing this module never imports rclpy.
+
+Names follow the paper's symbols where it has one: ``kv`` (k_v, K_v), ``lambda`` (lambda_1 ...
+lambda_{n-1}, or the diagonal of Lambda), ``F`` and ``G`` (the adaptation gains, F = F I and
+G = G I), ``g_l`` (the lower bound of g).
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Any, Iterable, Mapping, Optional, Sequence, Tuple, Union
+
+Value = Union[bool, int, float, str, Sequence[float], Sequence[int], Sequence[str]]
+
+LAWS = ('theorem1', 'theorem2', 'theorem3', 'pid', 'lqr')
+PLANTS = ('benchmark', 'mems', 'two_link')
+SIMULATORS = {'benchmark': 'siso_sim', 'mems': 'mems_sim', 'two_link': 'two_link_sim'}
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter of a node.
+
+    Attributes
+    ----------
+    name : str
+        The ROS parameter name (dots separate groups, as in ``rbf.neurons``).
+    default : bool, int, float, str or list
+        The value used when the YAML file does not set it; its Python type is the parameter's
+        type (a list of floats is a double array, and so on).
+    description : str
+        What it is, with its unit.
+    read_only : bool
+        Structural parameters (law, order, neuron count, centres, seed) are fixed at start.
+    low, high : float, optional
+        Inclusive bounds on a number, or on every element of an array.
+    low_open : bool
+        When True the lower bound is exclusive (``> low`` rather than ``>= low``).
+    choices : tuple of str, optional
+        Allowed values of a string, or of every element of a string array.
+    """
+
+    name: str
+    default: Value
+    description: str
+    read_only: bool = False
+    low: Optional[float] = None
+    high: Optional[float] = None
+    low_open: bool = False
+    choices: Optional[Tuple[str, ...]] = None
+
+    @property
+    def kind(self) -> str:
+        """Return the parameter's type name: bool, int, double, string or ``<type>_array``."""
+        return _kind_of(self.default)
+
+    def allowed(self) -> str:
+        """Say in words what values are allowed."""
+        what = {'bool': 'true or false', 'int': 'an integer', 'double': 'a finite number',
+                'string': 'a string', 'double_array': 'a list of finite numbers',
+                'int_array': 'a list of integers',
+                'string_array': 'a list of strings'}[self.kind]
+        if self.choices is not None:
+            what += ' from {' + ', '.join(self.choices) + '}'
+        if self.low is not None and self.high is not None and not self.low_open:
+            what += ' in [%g, %g]' % (self.low, self.high)
+        elif self.low is not None:
+            what += (' > %g' if self.low_open else ' >= %g') % self.low
+            if self.high is not None:
+                what += ' and <= %g' % self.high
+        elif self.high is not None:
+            what += ' <= %g' % self.high
+        return what
+
+    def check(self, value: Any) -> Value:
+        """Return ``value`` converted to this parameter's type, or raise ValueError.
+
+        Types are strict, as rclpy's are: YAML ``20`` is an integer and is refused where a
+        double is expected, with a reason that says to write ``20.0``.
+        """
+        kind = self.kind
+        if kind.endswith('_array'):
+            if isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
+                raise ValueError(self._reason(value))
+            items = [self._check_scalar(kind[:-6], v, value) for v in value]
+            if not items:
+                raise ValueError('%s must not be empty: it must be %s' % (self.name,
+                                                                          self.allowed()))
+            return items
+        return self._check_scalar(kind, value, value)
+
+    def _check_scalar(self, kind: str, v: Any, whole: Any):
+        if kind == 'bool':
+            if not isinstance(v, bool):
+                raise ValueError(self._reason(whole))
+            return v
+        if kind == 'string':
+            if not isinstance(v, str) or (self.choices is not None and v not in self.choices):
+                raise ValueError(self._reason(whole))
+            return v
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(self._reason(whole))
+        if kind == 'int':
+            if not isinstance(v, int):
+                raise ValueError(self._reason(whole))
+        elif isinstance(v, int):
+            raise ValueError(self._reason(whole) + '; write %d.0, not %d: ROS parameters are '
+                             'strictly typed' % (v, v))
+        elif not math.isfinite(v):
+            raise ValueError(self._reason(whole))
+        too_low = self.low is not None and (v <= self.low if self.low_open else v < self.low)
+        too_high = self.high is not None and v > self.high
+        if too_low or too_high:
+            raise ValueError(self._reason(whole))
+        return v
+
+    def _reason(self, value: Any) -> str:
+        return '%s must be %s (got %r)' % (self.name, self.allowed(), value)
+
+
+def _kind_of(default: Value) -> str:
+    if isinstance(default, bool):
+        return 'bool'
+    if isinstance(default, int):
+        return 'int'
+    if isinstance(default, float):
+        return 'double'
+    if isinstance(default, str):
+        return 'string'
+    first = default[0]
+    return _kind_of(first) + '_array'
+
+
+def _p(name, default, description, **kw) -> ParameterSpec:
+    return ParameterSpec(name, default, description, **kw)
+
+
+POSITIVE = {'low': 0.0, 'low_open': True}
+NON_NEGATIVE = {'low': 0.0}
+
+CONTROLLER = (
+    _p('law', 'theorem2', 'control law: theorem1 (f unknown, g known), theorem2 (f and g '
+       'unknown), theorem3 (MIMO, g known), pid or lqr', read_only=True, choices=LAWS),
+    _p('plant', 'benchmark', 'the plant the loop runs on (sets the state map and, for '
+       'theorem1/theorem3/lqr, the known model)', read_only=True, choices=PLANTS),
+    _p('rate_hz', 1000.0, 'controller rate (Hz); also the lockstep step of the simulator',
+       read_only=True, low=1.0, high=10000.0),
+    _p('trigger', 'timer', 'when the effort is computed: timer (fixed-rate wall/sim timer) or '
+       'state (on each state message; exact lockstep)', read_only=True,
+       choices=('timer', 'state')),
+    _p('kv', 20.0, 'k_v of (3)/(17), K_v = k_v I of (31): gain on the filtered error r (1/s)',
+       **POSITIVE, high=1.0e6),
+    _p('lambda', [15.0], 'lambda_1..lambda_{n-1} of the filtered error (2) (SISO; the '
+       'polynomial must be Hurwitz), or the diagonal of Lambda (MIMO)', **POSITIVE, high=1.0e6),
+    _p('F', 5.0, 'adaptation gain F = F I of the f network, (12)/(24)/(41)', **POSITIVE,
+       high=1.0e6),
+    _p('G', 1.0, 'adaptation gain G = G I of the g network, (26) (theorem2)', **POSITIVE,
+       high=1.0e6),
+    _p('g_l', 1.0, 'known lower bound g_l of g(x) > 0 (theorem2)', **POSITIVE, high=1.0e6),
+    _p('projection', 'discrete_safe', 'projection of the g network (theorem2): paper = (26) '
+       'exactly; discrete_safe = (26) plus a minimum-norm correction keeping g_hat(x) >= g_l',
+       choices=('discrete_safe', 'paper')),
+    _p('sliding_switch', 'sign', 'switch of the sliding term u2 (theorem2): sign (the paper), '
+       'saturation or tanh with boundary_layer', choices=('sign', 'saturation', 'tanh')),
+    _p('boundary_layer', 0.0, 'width of the boundary layer of the saturation/tanh switch '
+       '(units of r); must be > 0 for those', **NON_NEGATIVE, high=1.0e6),
+    _p('robust_modification', 'none', 'robust weight update: none (the paper), sigma '
+       '(sigma-modification) or e_modification', choices=('none', 'sigma', 'e_modification')),
+    _p('sigma', 0.0, 'gain of the sigma- or e-modification', **NON_NEGATIVE, high=1.0e6),
+    _p('effort_min', [-1.0e6], 'lower effort limit, one value or one per input (effort unit)'),
+    _p('effort_max', [1.0e6], 'upper effort limit, one value or one per input (effort unit)'),
+    _p('kp', [100.0], 'PID proportional gain, one value or one per output', **NON_NEGATIVE),
+    _p('ki', [10.0], 'PID integral gain (1/s), one value or one per output', **NON_NEGATIVE),
+    _p('kd', [20.0], 'PID derivative gain (s), one value or one per output', **NON_NEGATIVE),
+    _p('anti_windup', 'back_calculation', 'PID anti-windup: back_calculation or clamping',
+       choices=('back_calculation', 'clamping')),
+    _p('lqr_q', [1.0], 'LQR state weight: the diagonal of Q (one value per state)',
+       read_only=True, **NON_NEGATIVE),
+    _p('lqr_r', [1.0], 'LQR effort weight: the diagonal of R (one value per input)',
+       read_only=True, **POSITIVE),
+    _p('lqr_set_point', [0.5], 'LQR: the output value whose equilibrium the regulator is '
+       'designed about and regulates to (one per output)', read_only=True),
+    _p('lqr_discrete', True, 'design the LQR on the ZOH discretisation at rate_hz (true) or '
+       'in continuous time (false)', read_only=True),
+    _p('rbf.neurons', 30, 'number of Gaussian neurons of each network', read_only=True,
+       low=1, high=10000),
+    _p('rbf.centre_low', [0.0], 'lower corner of the box the centres are drawn from, one '
+       'value or one per network input', read_only=True),
+    _p('rbf.centre_high', [1.0], 'upper corner of the box the centres are drawn from',
+       read_only=True),
+    _p('rbf.width', [1.0], 'Gaussian width sigma, one value or one per network input '
+       '(units of the input)', read_only=True, **POSITIVE),
+    _p('rbf.normalised', False, 'normalise the basis to sum 1', read_only=True),
+    _p('rbf.seed', 1, 'seed of the random centres of the f network (the g network uses '
+       'seed + 1)', read_only=True, low=0),
+    _p('rbf.initial_weight', 0.0, 'initial value of every weight of the f network',
+       read_only=True),
+    _p('g_hat_initial', 2.0, 'initial estimate g_hat of g, scaled into the g network\'s '
+       'weights at start; must exceed g_l (theorem2)', read_only=True, **POSITIVE),
+)
+
+REFERENCE = (
+    _p('plant', 'benchmark', 'the plant whose outputs the reference is for', read_only=True,
+       choices=PLANTS),
+    _p('kind', 'sine', 'trajectory: sine, constant or smooth_step', read_only=True,
+       choices=('sine', 'constant', 'smooth_step')),
+    _p('order', 2, 'highest derivative published (the relative degree n)', read_only=True,
+       low=0, high=3),
+    _p('rate_hz', 1000.0, 'publishing rate in wall time (Hz); in lockstep the reference is '
+       'published on every /clock step instead', read_only=True, low=1.0, high=10000.0),
+    _p('amplitude', [1.0], 'sine amplitude, one per output (output unit)'),
+    _p('frequency_hz', [1.0], 'sine frequency (Hz), one per output', **NON_NEGATIVE),
+    _p('phase', [0.0], 'sine phase (rad), one per output'),
+    _p('offset', [0.0], 'sine offset, or the constant set point, one per output'),
+    _p('initial', [0.0], 'smooth step: value before the step, one per output'),
+    _p('final', [1.0], 'smooth step: value after the step, one per output'),
+    _p('start_s', 0.0, 'smooth step: start time (s)', **NON_NEGATIVE),
+    _p('duration_s', 1.0, 'smooth step: duration (s)', **POSITIVE),
+)
+
+SIMULATOR = (
+    _p('rate_hz', 1000.0, 'step rate (Hz): one zero-order-hold period of the effort per step',
+       read_only=True, low=1.0, high=10000.0),
+    _p('substeps', 4, 'RK4 substeps per period', read_only=True, low=1, high=1000),
+    _p('initial_state', [0.0], 'initial physical state (plant units); a single 0.0 means the '
+       'plant\'s default', read_only=True),
+    _p('lockstep', True, 'advance one step only when the effort for the current step has '
+       'arrived, publishing /clock (simulated time); false: a wall-time timer', read_only=True),
+    _p('disturbance_kinds', ['none'], 'output disturbances: step or sine, one per '
+       'disturbance (none: no disturbance)', read_only=True, choices=('none', 'step', 'sine')),
+    _p('disturbance_times_s', [0.0], 'time of each step, or start of each sine (s)',
+       read_only=True, **NON_NEGATIVE),
+    _p('disturbance_magnitudes', [0.0], 'size of each disturbance (output unit)',
+       read_only=True),
+    _p('disturbance_durations_s', [0.0], 'duration of each sine (s); ignored for a step',
+       read_only=True, **NON_NEGATIVE),
+    _p('disturbance_frequencies_hz', [0.0], 'frequency of each sine (Hz)', read_only=True,
+       **NON_NEGATIVE),
+)
+
+SCENARIO = (
+    _p('description', '', 'what the scenario is, in a line'),
+    _p('plant', 'benchmark', 'the plant (selects the simulator executable)', choices=PLANTS),
+    _p('duration_s', 10.0, 'simulated time of a run (s)', **POSITIVE, high=1.0e5),
+    _p('rms_after_s', 2.0, 'the "after adaptation" RMS is taken over t >= rms_after_s (s)',
+       **NON_NEGATIVE),
+    _p('paper_rms', [0.0], 'the paper\'s RMS error per output (0: the paper gives none)',
+       **NON_NEGATIVE),
+    _p('figure', '', 'the paper\'s figure this scenario reproduces'),
+)
+
+TABLES = {'controller': CONTROLLER, 'reference': REFERENCE, 'simulator': SIMULATOR,
+          'scenario': SCENARIO}
+
+
+def defaults(table: Sequence[ParameterSpec]) -> dict:
+    """Return ``{name: default}`` for a table."""
+    return {spec.name: spec.default for spec in table}
+
+
+def validate(table: Sequence[ParameterSpec], values: Mapping[str, Any],
+             where: str = '') -> dict:
+    """Check ``values`` against ``table`` and return them merged over the defaults.
+
+    Parameters
+    ----------
+    table : sequence of ParameterSpec
+        The node's parameter table.
+    values : mapping
+        Flat ``{name: value}`` (nested YAML groups joined with dots, see :func:`flatten`).
+    where : str
+        Where the values come from (a file and section), put in front of every error.
+
+    Raises
+    ------
+    ValueError
+        On an unknown name (listing the known ones) or a value out of range, with the
+        reason that says what is allowed.
+    """
+    specs = {spec.name: spec for spec in table}
+    prefix = where + ': ' if where else ''
+    unknown = sorted(set(values) - set(specs))
+    if unknown:
+        raise ValueError('%sunknown parameter%s %s; known: %s' % (
+            prefix, 's' if len(unknown) > 1 else '', ', '.join(unknown),
+            ', '.join(sorted(specs))))
+    merged = defaults(table)
+    for name, value in values.items():
+        try:
+            merged[name] = specs[name].check(value)
+        except ValueError as error:
+            raise ValueError(prefix + str(error)) from None
+    return merged
+
+
+def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict:
+    """Join nested YAML groups with dots, as ROS does for ``rbf: {neurons: 30}``."""
+    flat = {}
+    for key, value in tree.items():
+        name = prefix + str(key)
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat

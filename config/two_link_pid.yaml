@@ -1,0 +1,34 @@
+# Example 3 with a PID per joint: kp = Kv Lambda and kd = Kv + Lambda of Theorem 3's linear
+# part, scaled by the diagonal of M at theta2 = 0 (6.94, 0.71), plus integral action. No model.
+controller:
+  ros__parameters:
+    law: pid
+    plant: two_link
+    rate_hz: 1000.0
+    kp: [4164.0, 426.0]
+    ki: [8000.0, 800.0]
+    kd: [347.0, 35.5]
+    anti_windup: back_calculation
+    effort_min: [-500.0]
+    effort_max: [500.0]
+reference:
+  ros__parameters:
+    plant: two_link
+    kind: sine
+    order: 2
+    amplitude: [0.5235987755982988, 0.5235987755982988]
+    frequency_hz: [0.3183098861837907, 0.3183098861837907]
+    phase: [0.0, 1.5707963267948966]
+two_link_sim:
+  ros__parameters:
+    rate_hz: 1000.0
+    substeps: 4
+    initial_state: [0.0, 0.5235987755982988, 0.0, 0.0]
+scenario:
+  ros__parameters:
+    description: Example 3, PID baseline per joint
+    plant: two_link
+    duration_s: 10.0
+    rms_after_s: 2.0
+    paper_rms: [0.0, 0.0]
+    figure: ''
