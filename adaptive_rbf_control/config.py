@@ -21,9 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Union
 
-import yaml
-
 from adaptive_rbf_control import parameters
+import yaml
 
 
 class ConfigError(ValueError):

@@ -8,19 +8,18 @@ the tests and inside the ``controller`` node is the same, built the same way.
 import math
 from typing import Callable, Sequence, Tuple
 
-import numpy as np
-from scipy import optimize
-
 from adaptive_rbf_control.baselines import linearise, LQRController, PIDController, PIDGains
 from adaptive_rbf_control.laws import (Theorem1Controller, Theorem1Gains, Theorem2Controller,
                                        Theorem2Gains, Theorem3Controller, Theorem3Gains)
 from adaptive_rbf_control.rbf import RBFNetwork
 from adaptive_rbf_control.references import (ConstantReference, SineReference,
                                              SmoothStepReference)
+import numpy as np
 from plant_sims import make_plant
 from plant_sims.base import PlantModel
 from plant_sims.disturbances import parse_disturbances
 from plant_sims.integrator import Simulator
+from scipy import optimize
 
 __all__ = ['controller_gains', 'controller_input', 'make_controller', 'make_plant',
            'make_reference', 'make_simulator', 'operating_point', 'period_ns', 'seconds',
@@ -73,13 +72,14 @@ def _network_inputs(plant: PlantModel) -> int:
     return plant.relative_degree * plant.n_outputs
 
 
-def _network(params: dict, plant: PlantModel, seed_offset: int = 0) -> RBFNetwork:
+def _network(params: dict, plant: PlantModel, of_g: bool = False) -> RBFNetwork:
+    """Return the f network, or (``of_g``) the g network: seed + 1, own normalisation."""
     inputs = _network_inputs(plant)
     return RBFNetwork.random(
         params['rbf.neurons'], _per(params['rbf.centre_low'], inputs, 'rbf.centre_low'),
         _per(params['rbf.centre_high'], inputs, 'rbf.centre_high'),
-        _per(params['rbf.width'], inputs, 'rbf.width'), seed=params['rbf.seed'] + seed_offset,
-        normalised=params['rbf.normalised'])
+        _per(params['rbf.width'], inputs, 'rbf.width'), seed=params['rbf.seed'] + int(of_g),
+        normalised=params['rbf.normalised_g' if of_g else 'rbf.normalised'])
 
 
 def controller_gains(params: dict, plant: PlantModel):
@@ -94,9 +94,9 @@ def controller_gains(params: dict, plant: PlantModel):
         raise ValueError('law %s does not fit plant %s (%d outputs): use %s' % (
             law, plant.name, plant.n_outputs,
             'theorem3, pid or lqr' if _is_mimo(plant) else 'theorem1, theorem2, pid or lqr'))
-    common = dict(kv=params['kv'], lambdas=tuple(params['lambda']), effort_min=low,
-                  effort_max=high, robust_modification=params['robust_modification'],
-                  sigma=params['sigma'])
+    common = {'kv': params['kv'], 'lambdas': tuple(params['lambda']), 'effort_min': low,
+              'effort_max': high, 'robust_modification': params['robust_modification'],
+              'sigma': params['sigma']}
     if law == 'theorem1':
         return Theorem1Gains(adaptation_gain=params['F'], **common)
     if law == 'theorem2':
@@ -142,7 +142,7 @@ def make_controller(params: dict, plant: PlantModel):
                              'needs g_hat(0) > g_l' % (params['g_l'], params['g_hat_initial']))
         network_f = _network(params, plant)
         weights_f = np.full(network_f.n_neurons, params['rbf.initial_weight'])
-        return Theorem2Controller(gains, network_f, _network(params, plant, seed_offset=1),
+        return Theorem2Controller(gains, network_f, _network(params, plant, of_g=True),
                                   initial_weights_f=weights_f,
                                   initial_input_gain=params['g_hat_initial'])
     if law == 'theorem3':
@@ -154,8 +154,8 @@ def make_controller(params: dict, plant: PlantModel):
     return _make_lqr(params, plant)
 
 
-def operating_point(plant: PlantModel, set_point: Sequence[float]) -> Tuple[np.ndarray,
-                                                                             np.ndarray]:
+def operating_point(plant: PlantModel,
+                    set_point: Sequence[float]) -> Tuple[np.ndarray, np.ndarray]:
     """Return the equilibrium (x_eq, u_eq) of ``plant`` whose outputs equal ``set_point``.
 
     Solves derivative(x_eq, u_eq) = 0 with the output states fixed, from the plant's default
@@ -180,8 +180,8 @@ def operating_point(plant: PlantModel, set_point: Sequence[float]) -> Tuple[np.n
     solution, info, ok, message = optimize.fsolve(residual, guess, full_output=True)
     x_eq, u_eq = assemble(solution)
     if ok != 1 or not np.allclose(residual(solution), 0.0, atol=1e-9):
-        raise ValueError('no equilibrium of %s with output %s: %s' % (plant.name, target,
-                                                                       message))
+        raise ValueError('no equilibrium of %s with output %s: %s'
+                         % (plant.name, target, message))
     return x_eq, np.asarray(u_eq)
 
 
@@ -193,7 +193,9 @@ def _make_lqr(params: dict, plant: PlantModel) -> LQRController:
     r = np.diag(_per(params['lqr_r'], plant.n_inputs, 'lqr_r'))
     dt = 1.0 / params['rate_hz'] if params['lqr_discrete'] else None
     low, high = _effort_limits(params, plant)
-    return LQRController.design(a, b, q, r, x_eq, u_eq, dt=dt, effort_min=low, effort_max=high)
+    return LQRController.design(a, b, q, r, x_eq, u_eq, dt=dt, n_outputs=plant.n_outputs,
+                                output_index=plant.output_index, effort_min=low,
+                                effort_max=high)
 
 
 def make_reference(params: dict, plant: PlantModel):

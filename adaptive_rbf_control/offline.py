@@ -15,10 +15,9 @@ simulator), so an offline run and a lockstep run over DDS give the same numbers.
 from dataclasses import dataclass, field
 from typing import Callable, Optional
 
-import numpy as np
-
 from adaptive_rbf_control import factory, metrics
 from adaptive_rbf_control.config import Scenario
+import numpy as np
 
 
 @dataclass

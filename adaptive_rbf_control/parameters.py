@@ -194,12 +194,16 @@ CONTROLLER = (
        read_only=True),
     _p('rbf.width', [1.0], 'Gaussian width sigma, one value or one per network input '
        '(units of the input)', read_only=True, **POSITIVE),
-    _p('rbf.normalised', False, 'normalise the basis to sum 1', read_only=True),
+    _p('rbf.normalised', False, 'normalise the basis of the f network to sum 1',
+       read_only=True),
+    _p('rbf.normalised_g', True, 'normalise the basis of the g network (theorem2) to sum 1: '
+       'g_hat is then a convex combination of P, which discrete_safe keeps >= g_l',
+       read_only=True),
     _p('rbf.seed', 1, 'seed of the random centres of the f network (the g network uses '
        'seed + 1)', read_only=True, low=0),
     _p('rbf.initial_weight', 0.0, 'initial value of every weight of the f network',
        read_only=True),
-    _p('g_hat_initial', 2.0, 'initial estimate g_hat of g, scaled into the g network\'s '
+    _p('g_hat_initial', 2.0, "initial estimate g_hat of g, scaled into the g network's "
        'weights at start; must exceed g_l (theorem2)', read_only=True, **POSITIVE),
 )
 
@@ -227,9 +231,11 @@ SIMULATOR = (
        read_only=True, low=1.0, high=10000.0),
     _p('substeps', 4, 'RK4 substeps per period', read_only=True, low=1, high=1000),
     _p('initial_state', [0.0], 'initial physical state (plant units); a single 0.0 means the '
-       'plant\'s default', read_only=True),
-    _p('lockstep', True, 'advance one step only when the effort for the current step has '
-       'arrived, publishing /clock (simulated time); false: a wall-time timer', read_only=True),
+       'default of the plant', read_only=True),
+    _p('lockstep', False, 'true: advance one step only when the effort for the current step '
+       'has arrived, publishing /clock (simulated time; run the others with use_sim_time); '
+       'false: a wall-time timer, as the controller and reference run by default',
+       read_only=True),
     _p('disturbance_kinds', ['none'], 'output disturbances: step or sine, one per '
        'disturbance (none: no disturbance)', read_only=True, choices=('none', 'step', 'sine')),
     _p('disturbance_times_s', [0.0], 'time of each step, or start of each sine (s)',
@@ -248,9 +254,9 @@ SCENARIO = (
     _p('duration_s', 10.0, 'simulated time of a run (s)', **POSITIVE, high=1.0e5),
     _p('rms_after_s', 2.0, 'the "after adaptation" RMS is taken over t >= rms_after_s (s)',
        **NON_NEGATIVE),
-    _p('paper_rms', [0.0], 'the paper\'s RMS error per output (0: the paper gives none)',
+    _p('paper_rms', [0.0], "the paper's RMS error per output (0: the paper gives none)",
        **NON_NEGATIVE),
-    _p('figure', '', 'the paper\'s figure this scenario reproduces'),
+    _p('figure', '', "the paper's figure this scenario reproduces"),
 )
 
 TABLES = {'controller': CONTROLLER, 'reference': REFERENCE, 'simulator': SIMULATOR,

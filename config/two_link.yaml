@@ -1,5 +1,6 @@
 # Example 3 (49)-(50), Theorem 3: two-link manipulator (links 2 and 3 of a PUMA 560), f unknown,
 # g = M^-1 known. Paper: Figs. 8-9, RMS error 0.0004 (link 1) and 0.0006 (link 2). SI units.
+# The paper's settings, with the choices it leaves open; two_link_wide.yaml: what reaches it.
 controller:
   ros__parameters:
     law: theorem3
@@ -30,7 +31,7 @@ two_link_sim:
   ros__parameters:
     rate_hz: 1000.0
     substeps: 4
-    initial_state: [0.0, 0.5235987755982988, 0.0, 0.0]   # at z1d(0), at rest
+    initial_state: [0.0, 0.5235987755982988, 1.0471975511965976, 0.0]  # on z1d(0), z2d(0)
 scenario:
   ros__parameters:
     description: Example 3, two-link manipulator, Theorem 3, paper settings

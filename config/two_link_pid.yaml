@@ -23,7 +23,7 @@ two_link_sim:
   ros__parameters:
     rate_hz: 1000.0
     substeps: 4
-    initial_state: [0.0, 0.5235987755982988, 0.0, 0.0]
+    initial_state: [0.0, 0.5235987755982988, 1.0471975511965976, 0.0]  # on z1d(0), z2d(0)
 scenario:
   ros__parameters:
     description: Example 3, PID baseline per joint

@@ -1,0 +1,17 @@
+"""The adaptive control laws of Kar and Behera (2009): Theorems 1, 2 and 3."""
+
+from adaptive_rbf_control.laws.common import NonFiniteInput, StepResult
+from adaptive_rbf_control.laws.theorem1 import Theorem1Controller, Theorem1Gains
+from adaptive_rbf_control.laws.theorem2 import Theorem2Controller, Theorem2Gains
+from adaptive_rbf_control.laws.theorem3 import Theorem3Controller, Theorem3Gains
+
+__all__ = [
+    'NonFiniteInput',
+    'StepResult',
+    'Theorem1Controller',
+    'Theorem1Gains',
+    'Theorem2Controller',
+    'Theorem2Gains',
+    'Theorem3Controller',
+    'Theorem3Gains',
+]

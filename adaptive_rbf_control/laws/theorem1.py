@@ -1,0 +1,250 @@
+"""Theorem 1: SISO plant (1), f unknown (RBF network), g known; law (3), update (12)."""
+
+from dataclasses import dataclass
+import math
+from typing import Callable, Sequence
+
+from adaptive_rbf_control.filtered_error import check_hurwitz, FilteredError
+from adaptive_rbf_control.laws.common import (
+    adaptation_step, all_finite, as_reference, as_state, check_dt, checked_weights, clip_effort,
+    diagonal, effort_limits, error_names, leakage, limit_arrays, NonFiniteInput, norm,
+    positive_number, scalar_or_vector, StepResult, validate_robust)
+from adaptive_rbf_control.rbf import RBFNetwork
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Theorem1Gains:
+    """
+    Gains of the Theorem 1 controller (validated on construction).
+
+    Parameters
+    ----------
+    kv : float
+        Feedback gain k_v > 0 of (3).
+    lambdas : sequence of float
+        (l1, ..., l_(n-1)) of the filtered error (2), Hurwitz; n = len(lambdas) + 1 is the
+        plant's relative degree.
+    adaptation_gain : float or sequence of float
+        F of (12): a scalar (F = F I) or the N diagonal entries, all > 0.
+    effort_min, effort_max : float or sequence of float
+        Effort limits (one input: scalar or length 1), effort_min < effort_max; +-inf allowed.
+    robust_modification : {'none', 'sigma', 'e_modification'}
+        'none' is the paper's (12); see Notes.
+    sigma : float
+        Leakage gain of the robust modification (>= 0).
+
+    Notes
+    -----
+    Update law with the robust modification (W0 the initial weights):
+
+        'none':            W' = -F phi r                                  (12)
+        'sigma':           W' = -F (phi r + sigma (W - W0))
+        'e_modification':  W' = -F (phi r + sigma |r| (W - W0))
+
+    """
+
+    kv: float
+    lambdas: Sequence[float]
+    adaptation_gain: float | Sequence[float]
+    effort_min: float | Sequence[float] = -math.inf
+    effort_max: float | Sequence[float] = math.inf
+    robust_modification: str = 'none'
+    sigma: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Validate and normalise the fields (tuples and floats, so the gains stay frozen)."""
+        check_hurwitz(self.lambdas)
+        object.__setattr__(self, 'kv', positive_number('kv', self.kv))
+        object.__setattr__(self, 'lambdas', tuple(float(v) for v in self.lambdas))
+        object.__setattr__(self, 'adaptation_gain',
+                           scalar_or_vector('adaptation_gain', self.adaptation_gain))
+        low, high = effort_limits(self.effort_min, self.effort_max)
+        object.__setattr__(self, 'effort_min', low)
+        object.__setattr__(self, 'effort_max', high)
+        _, sigma = validate_robust(self.robust_modification, self.sigma)
+        object.__setattr__(self, 'sigma', sigma)
+
+    @property
+    def order(self) -> int:
+        """Relative degree n = len(lambdas) + 1."""
+        return len(self.lambdas) + 1
+
+
+class Theorem1Controller:
+    """
+    Direct adaptive controller of Theorem 1 (f unknown, g known), any relative degree n >= 2.
+
+    Parameters
+    ----------
+    gains : Theorem1Gains
+        Gains; they fix the order n.
+    network : RBFNetwork
+        The network of f^(x) = W^T phi(x), with n inputs (the state x).
+    input_gain : callable
+        g(x): the known input gain, a nonzero finite float for the state x (n,).
+    initial_weights : array_like, shape (N,), optional
+        W(0); zeros by default (the paper: "very small values").
+
+    Notes
+    -----
+    With e^(k) = y_d^(k) - x_(k+1) and r of (2), each `step` computes
+
+        u = (1 / g(x)) [-W^T phi(x) + kv r + l1 e^(n-1) + ... + l_(n-1) e^(1) + y_d^(n)]   (3)
+
+    with the current weights, and then integrates (12), W' = -F phi(x) r, with forward Euler
+    over the measured dt. The closed loop is r' = -kv r - W~^T phi (7); with an approximation
+    error |eps| < eps_N the filtered error ends within |r| <= eps_N / kv (Section 2.1.1).
+
+    Internals: e, e_dot, ... (e^(0..n-1)), r, u1 (the law's u before clipping), u2 (0),
+    f_hat, g_hat (the known g(x)), weight_norm_f (|W| after the update), weight_norm_g (0).
+
+    """
+
+    #: Effort entries (one input) and reference rows (one output).
+    n_inputs = 1
+    n_outputs = 1
+
+    def __init__(self, gains: Theorem1Gains, network: RBFNetwork,
+                 input_gain: Callable[[np.ndarray], float],
+                 initial_weights: np.ndarray | None = None) -> None:
+        if not isinstance(gains, Theorem1Gains):
+            raise ValueError(f'gains must be Theorem1Gains (got {type(gains).__name__})')
+        if not callable(input_gain):
+            raise ValueError('input_gain must be a callable g(x) -> float')
+        self._order = gains.order
+        if network.n_inputs != self._order:
+            raise ValueError(f'network has {network.n_inputs} inputs but the state x of a '
+                             f'relative degree {self._order} plant has {self._order}')
+        self._network = network
+        self._input_gain = input_gain
+        size = network.n_neurons
+        self._initial = checked_weights('initial_weights', initial_weights, (size,))
+        self._weights = self._initial.copy()
+        self._new_weights = np.empty(size)
+        self._scratch = np.empty(size)
+        self._phi = np.empty(size)
+        self._e = np.empty(self._order)
+        self._effort = np.empty(1)
+        self.internal_names = error_names(self._order) + (
+            'r', 'u1', 'u2', 'f_hat', 'g_hat', 'weight_norm_f', 'weight_norm_g')
+        self._internals = np.zeros(len(self.internal_names))
+        self._install(gains)
+
+    def _install(self, gains: Theorem1Gains) -> None:
+        # Build everything derived from the gains before assigning, so a failure changes nothing.
+        if gains.order != self._order:
+            raise ValueError(f'the order cannot change via set_gains (controller built for '
+                             f'n = {self._order}, gains have n = {gains.order}); build a new '
+                             'controller')
+        gain = diagonal('adaptation_gain', gains.adaptation_gain, self._network.n_neurons)
+        low, high = limit_arrays(gains.effort_min, gains.effort_max, 1)
+        error = FilteredError(gains.lambdas)
+        self._gains, self._gain, self._low, self._high, self._error = (
+            gains, gain, low, high, error)
+
+    @property
+    def gains(self) -> Theorem1Gains:
+        """Return the gains in use."""
+        return self._gains
+
+    def set_gains(self, new_gains: Theorem1Gains) -> None:
+        """
+        Validate ``new_gains`` and swap them in (the weights are kept).
+
+        Raises
+        ------
+        ValueError
+            If they are not Theorem1Gains, change the order n, or give an adaptation gain
+            whose length differs from the number of neurons; the old gains stay in place.
+
+        """
+        if not isinstance(new_gains, Theorem1Gains):
+            raise ValueError(f'gains must be Theorem1Gains (got {type(new_gains).__name__})')
+        self._install(new_gains)
+
+    def reset(self) -> None:
+        """Restore the initial weights."""
+        self._weights[...] = self._initial
+
+    @property
+    def weights(self) -> np.ndarray:
+        """W, shape (N,) (a copy)."""
+        return self._weights.copy()
+
+    weights_f = weights
+
+    @property
+    def network(self) -> RBFNetwork:
+        """Return the network of f^."""
+        return self._network
+
+    @property
+    def order(self) -> int:
+        """Relative degree n; the reference needs columns y_d^(0..n)."""
+        return self._order
+
+    def step(self, t: float, dt: float, state: np.ndarray, reference: np.ndarray
+             ) -> StepResult:
+        """
+        Compute the effort for this period and update the weights over dt.
+
+        Parameters
+        ----------
+        t : float
+            Time (s); the law is time invariant, t is for the common interface.
+        dt : float
+            Measured period (s), finite and > 0: the forward Euler step of (12).
+        state : array_like, shape (n,)
+            x = (x1, ..., xn) of plant (1).
+        reference : array_like, shape (1, >= n+1)
+            y_d^(0..n).
+
+        Returns
+        -------
+        StepResult
+            Effort (1,) clipped into the limits, and internals (arrays reused between calls).
+
+        Raises
+        ------
+        NonFiniteInput
+            NaN/Inf in the state or the reference, a bad dt, g(x) zero or not finite, or a
+            non-finite effort or weight update; the weights are then unchanged.
+
+        """
+        dt = check_dt(dt)
+        n = self._order
+        x = as_state('state', state, (n,))
+        ref = as_reference(reference, 1, n + 1)[0]
+        e = self._error.errors(x, ref, out=self._e)
+        r = self._error.filtered(e)
+        phi = self._network.basis(x, out=self._phi)
+        f_hat = float(np.dot(self._weights, phi))
+        g = _known_gain(self._input_gain(x))
+        u = (-f_hat + self._gains.kv * r + self._error.feedforward(e) + ref[n]) / g
+        if not math.isfinite(u):
+            raise NonFiniteInput(f'effort u = {u} is not finite (f_hat = {f_hat}, g = {g})')
+        leak = leakage(self._gains.robust_modification, self._gains.sigma, abs(r))
+        new = adaptation_step(self._weights, phi, r, self._gain, leak, self._initial, dt,
+                              self._new_weights, self._scratch)
+        if not all_finite(new):
+            raise NonFiniteInput('the weight update is not finite; weights left unchanged')
+        self._weights, self._new_weights = new, self._weights
+        clip_effort(u, self._low, self._high, self._effort)
+        internals = self._internals
+        internals[:n] = e
+        internals[n:] = (r, u, 0.0, f_hat, g, norm(self._weights), 0.0)
+        return StepResult(self._effort, internals)
+
+
+def _known_gain(value: object) -> float:
+    try:
+        array = np.asarray(value, dtype=float)
+        if array.size != 1:
+            raise ValueError
+        g = float(array.reshape(-1)[0])
+    except (TypeError, ValueError):
+        raise ValueError(f'input_gain g(x) must return one number (got {value!r})') from None
+    if not math.isfinite(g) or g == 0.0:
+        raise NonFiniteInput(f'input_gain g(x) = {g} must be finite and nonzero')
+    return g

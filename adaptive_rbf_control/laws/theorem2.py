@@ -1,0 +1,387 @@
+"""Theorem 2: SISO plant (1), f and g unknown (two RBF networks); (16), (17), (24), (26)."""
+
+from dataclasses import dataclass
+import math
+from typing import Sequence
+
+from adaptive_rbf_control.filtered_error import check_hurwitz, FilteredError
+from adaptive_rbf_control.laws.common import (
+    adaptation_step, all_finite, as_reference, as_state, check_dt, checked_weights, choice,
+    clip_effort, diagonal, effort_limits, error_names, leakage, limit_arrays, NonFiniteInput,
+    norm, positive_number, scalar_or_vector, sliding_switch, StepResult, validate_robust,
+    validate_switch)
+from adaptive_rbf_control.rbf import RBFNetwork
+import numpy as np
+
+#: Accepted values of ``Theorem2Gains.projection``.
+PROJECTIONS = ('discrete_safe', 'paper')
+
+
+@dataclass(frozen=True)
+class Theorem2Gains:
+    """
+    Gains of the Theorem 2 controller (validated on construction).
+
+    Parameters
+    ----------
+    kv : float
+        Feedback gain k_v > 0 of (17).
+    lambdas : sequence of float
+        (l1, ..., l_(n-1)) of the filtered error (2), Hurwitz.
+    adaptation_gain_f : float or sequence of float
+        F of (24) (scalar or N_f diagonal entries, > 0).
+    adaptation_gain_g : float or sequence of float
+        G of (25)/(26) (scalar or N_g diagonal entries, > 0).
+    g_lower : float
+        g_l > 0, the known lower bound of g(x).
+    sliding_switch : {'sign', 'saturation', 'tanh'}
+        Switching function of u2: the paper's sgn(r), or sat(r / boundary_layer) or
+        tanh(r / boundary_layer).
+    boundary_layer : float
+        Boundary layer width, > 0 for 'saturation' and 'tanh'.
+    projection : {'discrete_safe', 'paper'}
+        'paper' is (26) exactly; 'discrete_safe' adds the minimum-norm correction of P that
+        keeps g^(x_k) >= g_l (see `Theorem2Controller`).
+    effort_min, effort_max : float or sequence of float
+        Effort limits, effort_min < effort_max; +-inf allowed.
+    robust_modification : {'none', 'sigma', 'e_modification'}
+        Leakage added to both updates; 'none' is the paper's law.
+    sigma : float
+        Leakage gain (>= 0).
+
+    Notes
+    -----
+    With W0, P0 the initial weights and c = 0 ('none'), sigma ('sigma') or sigma |r|
+    ('e_modification'):
+
+        W' = -F (phi r + c (W - W0))                                        (24)
+        P' = -G (psi u1 r + c (P - P0)), or 0 under the projection          (25), (26)
+
+    """
+
+    kv: float
+    lambdas: Sequence[float]
+    adaptation_gain_f: float | Sequence[float]
+    adaptation_gain_g: float | Sequence[float]
+    g_lower: float
+    sliding_switch: str = 'sign'
+    boundary_layer: float = 0.0
+    projection: str = 'discrete_safe'
+    effort_min: float | Sequence[float] = -math.inf
+    effort_max: float | Sequence[float] = math.inf
+    robust_modification: str = 'none'
+    sigma: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Validate and normalise the fields (tuples and floats, so the gains stay frozen)."""
+        check_hurwitz(self.lambdas)
+        object.__setattr__(self, 'kv', positive_number('kv', self.kv))
+        object.__setattr__(self, 'lambdas', tuple(float(v) for v in self.lambdas))
+        for name in ('adaptation_gain_f', 'adaptation_gain_g'):
+            object.__setattr__(self, name, scalar_or_vector(name, getattr(self, name)))
+        object.__setattr__(self, 'g_lower', positive_number('g_lower', self.g_lower))
+        _, boundary_layer = validate_switch(self.sliding_switch, self.boundary_layer)
+        object.__setattr__(self, 'boundary_layer', boundary_layer)
+        choice('projection', self.projection, PROJECTIONS)
+        low, high = effort_limits(self.effort_min, self.effort_max)
+        object.__setattr__(self, 'effort_min', low)
+        object.__setattr__(self, 'effort_max', high)
+        _, sigma = validate_robust(self.robust_modification, self.sigma)
+        object.__setattr__(self, 'sigma', sigma)
+
+    @property
+    def order(self) -> int:
+        """Relative degree n = len(lambdas) + 1."""
+        return len(self.lambdas) + 1
+
+
+class Theorem2Controller:
+    """
+    Direct adaptive controller of Theorem 2 (f and g unknown), any relative degree n >= 2.
+
+    Parameters
+    ----------
+    gains : Theorem2Gains
+        Gains; they fix the order n.
+    network_f, network_g : RBFNetwork
+        Networks of f^(x) = W^T phi(x) and g^(x) = P^T psi(x), each with n inputs (may be the
+        same object).
+    initial_weights_f : array_like, shape (N_f,), optional
+        W(0); zeros by default.
+    initial_weights_g : array_like, shape (N_g,), optional
+        P(0); by default built from ``initial_input_gain``.
+    initial_input_gain : float, optional
+        When ``initial_weights_g`` is None: P(0) = initial_input_gain / S * (1, ..., 1) with S
+        the mean over the centres c_i of sum_j psi_j(c_i) (S = 1 for a normalised network, so
+        g^ = initial_input_gain everywhere); must be > g_lower; default 2 g_lower.
+
+    Notes
+    -----
+    Each `step`, at the state x_k, computes with the current weights
+
+        u1 = (1 / g^(x)) [-f^(x) + kv r + l1 e^(n-1) + ... + l_(n-1) e^(1) + y_d^(n)]     (17)
+        u2 = (|g^(x)| / g_l) |u1| s(r)                                    (16), s = sgn (paper)
+        u = u1 + u2                                                                       (16)
+
+    and then integrates (24) and (25) with forward Euler over dt, P' being set to 0 when
+    g^(x) < g_l and the update would lower g^(x) (that is psi u1 r > 0 for the paper's law),
+    which is the projection (26). The effort is u clipped into the limits; the updates use u1.
+
+    Discrete time: (26) freezes P, not g^(x). Between two samples x moves, so g^(x_(k+1))
+    differs from g^(x_k); and one Euler step of (25) taken while g^ >= g_l can carry g^(x_k)
+    below g_l, even through zero, when G, |psi u1 r| or dt is large, after which u1 is huge or
+    has the wrong sign. projection='discrete_safe' keeps (26) and in addition, whenever
+    g^(x_k) = P . psi(x_k) < g_l, replaces P by the nearest P (Euclidean norm) with
+    P . psi(x_k) = g_l:
+
+        P <- P + (g_l - P . psi) psi / |psi|^2
+
+    both before u1 is computed (the state moved since the last update) and after the update
+    (aiming a few rounding errors of P . psi above g_l, so that the computed value is >= g_l).
+    So g^(x_k) >= g_l for every u1 computed and at the current state after every step; the
+    change is along psi(x_k) only, so g^ elsewhere moves only where psi overlaps psi(x_k).
+    If |psi(x_k)| vanishes (state far from every centre of an unnormalised network) g^ cannot
+    be held and the step raises `NonFiniteInput`; a normalised network never vanishes.
+
+    With a normalised network_g (sum psi = 1), g^(x) is a convex combination of the entries of
+    P, so discrete_safe first projects P onto the box P_i >= g_l after the update, which holds
+    g^(x) >= g_l at every x, not only at x_k, and keeps P bounded: the minimum-norm step along
+    a small psi(x_k) can grow |P| by (g_l - g^) / |psi|, so far from the centres of an
+    unnormalised network it inflates P and g^ elsewhere (measured on Example 1: g^ up to 7e8).
+    The minimum-norm step then only mops up rounding.
+    projection='paper' is (26) alone, as printed.
+
+    Internals: e, e_dot, ..., r, u1, u2, f_hat, g_hat (the g^ used in u1), weight_norm_f,
+    weight_norm_g (norms after the update), projection_active (1 when (26) froze P or the
+    discrete-safe correction changed it in this step, else 0).
+
+    """
+
+    #: Effort entries (one input) and reference rows (one output).
+    n_inputs = 1
+    n_outputs = 1
+
+    def __init__(self, gains: Theorem2Gains, network_f: RBFNetwork, network_g: RBFNetwork,
+                 initial_weights_f: np.ndarray | None = None,
+                 initial_weights_g: np.ndarray | None = None,
+                 initial_input_gain: float | None = None) -> None:
+        if not isinstance(gains, Theorem2Gains):
+            raise ValueError(f'gains must be Theorem2Gains (got {type(gains).__name__})')
+        self._order = gains.order
+        for name, network in (('network_f', network_f), ('network_g', network_g)):
+            if network.n_inputs != self._order:
+                raise ValueError(f'{name} has {network.n_inputs} inputs but the state x of a '
+                                 f'relative degree {self._order} plant has {self._order}')
+        self._network_f = network_f
+        self._network_g = network_g
+        size_f, size_g = network_f.n_neurons, network_g.n_neurons
+        self._initial_f = checked_weights('initial_weights_f', initial_weights_f, (size_f,))
+        if initial_weights_g is not None:
+            if initial_input_gain is not None:
+                raise ValueError('give initial_weights_g or initial_input_gain, not both')
+            self._initial_g = checked_weights('initial_weights_g', initial_weights_g,
+                                              (size_g,))
+        else:
+            value = 2.0 * gains.g_lower if initial_input_gain is None else positive_number(
+                'initial_input_gain', initial_input_gain)
+            if not value > gains.g_lower:
+                raise ValueError(f'initial_input_gain must be > g_lower = {gains.g_lower} '
+                                 f'(the paper needs g^(0) > g_l) (got {value})')
+            coverage = float(network_g.basis(network_g.centres).sum(axis=1).mean())
+            self._initial_g = np.full(size_g, value / coverage)
+        self._weights_f = self._initial_f.copy()
+        self._weights_g = self._initial_g.copy()
+        self._new_f, self._scratch_f, self._phi = (np.empty(size_f) for _ in range(3))
+        self._work_g, self._new_g, self._scratch_g, self._psi = (
+            np.empty(size_g) for _ in range(4))
+        self._e = np.empty(self._order)
+        self._effort = np.empty(1)
+        self.internal_names = error_names(self._order) + (
+            'r', 'u1', 'u2', 'f_hat', 'g_hat', 'weight_norm_f', 'weight_norm_g',
+            'projection_active')
+        self._internals = np.zeros(len(self.internal_names))
+        self._install(gains)
+
+    def _install(self, gains: Theorem2Gains) -> None:
+        # Build everything derived from the gains before assigning, so a failure changes nothing.
+        if gains.order != self._order:
+            raise ValueError(f'the order cannot change via set_gains (controller built for '
+                             f'n = {self._order}, gains have n = {gains.order}); build a new '
+                             'controller')
+        gain_f = diagonal('adaptation_gain_f', gains.adaptation_gain_f,
+                          self._network_f.n_neurons)
+        gain_g = diagonal('adaptation_gain_g', gains.adaptation_gain_g,
+                          self._network_g.n_neurons)
+        low, high = limit_arrays(gains.effort_min, gains.effort_max, 1)
+        error = FilteredError(gains.lambdas)
+        self._gains, self._gain_f, self._gain_g, self._low, self._high, self._error = (
+            gains, gain_f, gain_g, low, high, error)
+
+    @property
+    def gains(self) -> Theorem2Gains:
+        """Return the gains in use."""
+        return self._gains
+
+    def set_gains(self, new_gains: Theorem2Gains) -> None:
+        """
+        Validate ``new_gains`` and swap them in (the weights are kept).
+
+        Raises
+        ------
+        ValueError
+            If they are not Theorem2Gains, change the order n, or give adaptation gains whose
+            lengths differ from the networks' neuron counts; the old gains stay in place.
+
+        """
+        if not isinstance(new_gains, Theorem2Gains):
+            raise ValueError(f'gains must be Theorem2Gains (got {type(new_gains).__name__})')
+        self._install(new_gains)
+
+    def reset(self) -> None:
+        """Restore the initial weights W(0) and P(0)."""
+        self._weights_f[...] = self._initial_f
+        self._weights_g[...] = self._initial_g
+
+    @property
+    def weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """(W, P) (copies)."""
+        return self._weights_f.copy(), self._weights_g.copy()
+
+    @property
+    def weights_f(self) -> np.ndarray:
+        """W, shape (N_f,) (a copy)."""
+        return self._weights_f.copy()
+
+    @property
+    def weights_g(self) -> np.ndarray:
+        """P, shape (N_g,) (a copy)."""
+        return self._weights_g.copy()
+
+    @property
+    def network_f(self) -> RBFNetwork:
+        """Return the network of f^."""
+        return self._network_f
+
+    @property
+    def network_g(self) -> RBFNetwork:
+        """Return the network of g^."""
+        return self._network_g
+
+    @property
+    def order(self) -> int:
+        """Relative degree n; the reference needs columns y_d^(0..n)."""
+        return self._order
+
+    def input_gain_estimate(self, x: np.ndarray) -> float:
+        """Return g^(x) = P^T psi(x) with the current weights."""
+        return float(self._network_g.output(self._weights_g, x))
+
+    def _raise_to_floor(self, p: np.ndarray, psi: np.ndarray, g_lower: float) -> float:
+        """Move ``p`` (in place) by the minimum-norm step to p . psi >= g_l; return p . psi."""
+        psi_squared = float(np.dot(psi, psi))
+        if not psi_squared > 0.0:
+            raise NonFiniteInput('psi(x) vanishes at this state, so g^(x) cannot be held >= '
+                                 'g_lower; widen network_g, normalise it, or keep the state '
+                                 'near its centres')
+        g_hat = float(np.dot(p, psi))
+        # Rounding can leave the computed p . psi below g_l, by up to about N eps |p| . |psi|;
+        # retry aiming above g_l by a margin of that size, doubling it each time.
+        for attempt in range(6):
+            deficit = g_lower - g_hat
+            if not deficit > 0.0:
+                break
+            if attempt:
+                np.abs(p, out=self._scratch_g)
+                size = float(np.dot(self._scratch_g, psi)) + g_lower
+                deficit += 2.0 ** attempt * p.size * np.finfo(float).eps * size
+            np.multiply(psi, deficit / psi_squared, out=self._scratch_g)
+            p += self._scratch_g
+            g_hat = float(np.dot(p, psi))
+        if not (math.isfinite(g_hat) and g_hat >= g_lower):
+            raise NonFiniteInput(f'cannot hold g^(x) >= g_lower = {g_lower} at this state '
+                                 f'(psi(x) too small: |psi|^2 = {psi_squared:g})')
+        return g_hat
+
+    def step(self, t: float, dt: float, state: np.ndarray, reference: np.ndarray
+             ) -> StepResult:
+        """
+        Compute the effort for this period and update the weights over dt.
+
+        Parameters
+        ----------
+        t : float
+            Time (s); the law is time invariant, t is for the common interface.
+        dt : float
+            Measured period (s), finite and > 0: the forward Euler step of (24), (25).
+        state : array_like, shape (n,)
+            x = (x1, ..., xn) of plant (1).
+        reference : array_like, shape (1, >= n+1)
+            y_d^(0..n).
+
+        Returns
+        -------
+        StepResult
+            Effort (1,) clipped into the limits, and internals (arrays reused between calls).
+
+        Raises
+        ------
+        NonFiniteInput
+            NaN/Inf in the state or the reference, a bad dt, g^(x) = 0, a non-finite effort
+            or weight update, or (discrete_safe) a vanishing psi(x); the weights are then
+            unchanged.
+
+        """
+        dt = check_dt(dt)
+        n = self._order
+        x = as_state('state', state, (n,))
+        ref = as_reference(reference, 1, n + 1)[0]
+        gains = self._gains
+        g_lower = gains.g_lower
+        safe = gains.projection == 'discrete_safe'
+        e = self._error.errors(x, ref, out=self._e)
+        r = self._error.filtered(e)
+        phi = self._network_f.basis(x, out=self._phi)
+        psi = self._network_g.basis(x, out=self._psi)
+        f_hat = float(np.dot(self._weights_f, phi))
+        # P is changed on a working copy and committed only once the whole step succeeded.
+        p = self._work_g
+        p[...] = self._weights_g
+        g_hat = float(np.dot(p, psi))
+        active = False
+        if safe and g_hat < g_lower:
+            g_hat = self._raise_to_floor(p, psi, g_lower)
+            active = True
+        if g_hat == 0.0 or not math.isfinite(g_hat):
+            raise NonFiniteInput(f'g^(x) = {g_hat}: u1 of (17) is undefined')
+        u1 = (-f_hat + gains.kv * r + self._error.feedforward(e) + ref[n]) / g_hat
+        u2 = abs(g_hat) / g_lower * abs(u1) * sliding_switch(r, gains.sliding_switch,
+                                                             gains.boundary_layer)
+        u = u1 + u2
+        if not math.isfinite(u):
+            raise NonFiniteInput(f'effort u = u1 + u2 = {u1} + {u2} is not finite '
+                                 f'(f_hat = {f_hat}, g_hat = {g_hat})')
+        leak = leakage(gains.robust_modification, gains.sigma, abs(r))
+        new_f = adaptation_step(self._weights_f, phi, r, self._gain_f, leak, self._initial_f,
+                                dt, self._new_f, self._scratch_f)
+        new_g = adaptation_step(p, psi, u1 * r, self._gain_g, leak, self._initial_g, dt,
+                                self._new_g, self._scratch_g)
+        if g_hat < g_lower and float(np.dot(new_g, psi)) < g_hat:
+            new_g[...] = p  # (26): P' = 0 while g^ < g_l and the update would lower g^
+            active = True
+        if safe and self._network_g.normalised and float(new_g.min()) < g_lower:
+            # g^(x) is a convex combination of P here, so P >= g_l holds g^ >= g_l everywhere.
+            np.maximum(new_g, g_lower, out=new_g)
+            active = True
+        if safe and float(np.dot(new_g, psi)) < g_lower:
+            self._raise_to_floor(new_g, psi, g_lower)
+            active = True
+        if not (all_finite(new_f) and all_finite(new_g)):
+            raise NonFiniteInput('the weight update is not finite; weights left unchanged')
+        self._weights_f, self._new_f = new_f, self._weights_f
+        self._weights_g, self._new_g = new_g, self._weights_g
+        clip_effort(u, self._low, self._high, self._effort)
+        internals = self._internals
+        internals[:n] = e
+        internals[n:] = (r, u1, u2, f_hat, g_hat, norm(self._weights_f),
+                         norm(self._weights_g), float(active))
+        return StepResult(self._effort, internals)

@@ -1,0 +1,274 @@
+"""Theorem 3: MIMO plant (30), f unknown (multi-output RBF network), g known; (31), (41)."""
+
+from dataclasses import dataclass
+import math
+from typing import Callable, Sequence
+
+from adaptive_rbf_control.filtered_error import MimoFilteredError
+from adaptive_rbf_control.laws.common import (
+    adaptation_step, all_finite, as_reference, as_state, check_dt, checked_weights, clip_effort,
+    diagonal, effort_limits, leakage, limit_arrays, NonFiniteInput, norm, scalar_or_vector,
+    StepResult, validate_robust)
+from adaptive_rbf_control.rbf import RBFNetwork
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Theorem3Gains:
+    """
+    Gains of the Theorem 3 controller (validated on construction).
+
+    Parameters
+    ----------
+    kv : float or sequence of float
+        Diagonal of K_v (a scalar or one entry: K_v = kv I), entries > 0.
+    lambdas : float or sequence of float
+        Diagonal of Lambda in r = e' + Lambda e (a scalar or one entry: Lambda = lambda I),
+        entries > 0.
+    adaptation_gain : float or sequence of float
+        F of (41): a scalar (or one entry) or the N diagonal entries, > 0.
+    effort_min, effort_max : float or sequence of float
+        Effort limits per input, effort_min < effort_max; +-inf allowed.
+    robust_modification : {'none', 'sigma', 'e_modification'}
+        'none' is the paper's (41).
+    sigma : float
+        Leakage gain (>= 0).
+
+    Notes
+    -----
+    With W0 the initial weights and c = 0, sigma or sigma |r| (|r| the Euclidean norm):
+
+        W' = -F (phi r^T + c (W - W0))                                      (41)
+
+    """
+
+    kv: float | Sequence[float]
+    lambdas: float | Sequence[float]
+    adaptation_gain: float | Sequence[float]
+    effort_min: float | Sequence[float] = -math.inf
+    effort_max: float | Sequence[float] = math.inf
+    robust_modification: str = 'none'
+    sigma: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Validate and normalise the fields (tuples and floats, so the gains stay frozen)."""
+        for name in ('kv', 'lambdas', 'adaptation_gain'):
+            object.__setattr__(self, name, scalar_or_vector(name, getattr(self, name)))
+        kv_size, lambda_size = (np.size(self.kv), np.size(self.lambdas))
+        if kv_size > 1 and lambda_size > 1 and kv_size != lambda_size:
+            raise ValueError(f'kv and lambdas must have the same length n (got {kv_size} and '
+                             f'{lambda_size})')
+        low, high = effort_limits(self.effort_min, self.effort_max)
+        object.__setattr__(self, 'effort_min', low)
+        object.__setattr__(self, 'effort_max', high)
+        _, sigma = validate_robust(self.robust_modification, self.sigma)
+        object.__setattr__(self, 'sigma', sigma)
+
+
+class Theorem3Controller:
+    """
+    Direct adaptive controller of Theorem 3 for the MIMO plant (30) with g known.
+
+    Parameters
+    ----------
+    gains : Theorem3Gains
+        Gains.
+    network : RBFNetwork
+        Network of f^(z) = W^T phi(z), with 2n inputs (z = (z1, z2)); W is (N, n).
+    input_gain : callable
+        g(z), the known input gain: an (n, m) array of full row rank (m >= n).
+    initial_weights : array_like, shape (N, n), optional
+        W(0); zeros by default.
+    n_inputs : int, optional
+        Number m of effort entries (columns of g); default n (square g).
+
+    Notes
+    -----
+    With e = z1d - z1, e' = z1d' - z2 and r = e' + Lambda e, each `step` computes
+
+        u = g^T (g g^T)^-1 [-W^T phi(z) + K_v r + Lambda e' + z2d']                  (31)
+
+    (the right pseudo-inverse: g u equals the bracket exactly, and u is its minimum-norm
+    solution when m > n) with the current weights, then integrates (41), W' = -F phi r^T,
+    with forward Euler over dt. The closed loop is r' = -K_v r - W~^T phi (35).
+
+    Internals: e_1..e_n, r_1..r_n, f_hat_1..f_hat_n, weight_norm_f (Frobenius norm of W after
+    the update).
+
+    """
+
+    def __init__(self, gains: Theorem3Gains, network: RBFNetwork,
+                 input_gain: Callable[[np.ndarray], np.ndarray],
+                 initial_weights: np.ndarray | None = None,
+                 n_inputs: int | None = None) -> None:
+        if not isinstance(gains, Theorem3Gains):
+            raise ValueError(f'gains must be Theorem3Gains (got {type(gains).__name__})')
+        if not callable(input_gain):
+            raise ValueError('input_gain must be a callable g(z) -> array (n, m)')
+        if network.n_inputs % 2:
+            raise ValueError(f'network must have 2n inputs (z = (z1, z2)); it has '
+                             f'{network.n_inputs}')
+        n = network.n_inputs // 2
+        m = n if n_inputs is None else n_inputs
+        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < n:
+            raise ValueError(f'n_inputs must be an integer >= n = {n} (the right '
+                             f'pseudo-inverse needs g (n, m) of full row rank) (got {m!r})')
+        self._n, self._m = n, int(m)
+        self._network = network
+        self._input_gain = input_gain
+        size = network.n_neurons
+        self._initial = checked_weights('initial_weights', initial_weights, (size, n))
+        self._weights = self._initial.copy()
+        self._new_weights = np.empty((size, n))
+        self._scratch = np.empty((size, n))
+        self._phi = np.empty(size)
+        self._f_hat = np.empty(n)
+        self._bracket = np.empty(n)
+        self._effort = np.empty(self._m)
+        self._u = np.empty(self._m)
+        self.internal_names = (tuple(f'e_{i}' for i in range(1, n + 1))
+                               + tuple(f'r_{i}' for i in range(1, n + 1))
+                               + tuple(f'f_hat_{i}' for i in range(1, n + 1))
+                               + ('weight_norm_f',))
+        self._internals = np.zeros(len(self.internal_names))
+        self._install(gains)
+
+    def _install(self, gains: Theorem3Gains, swapping: bool = False) -> None:
+        # Build everything derived from the gains before assigning, so a failure changes nothing.
+        n = self._n
+        for name in ('kv', 'lambdas'):
+            value = getattr(gains, name)
+            if isinstance(value, tuple) and len(value) not in (1, n):
+                reason = ('the number of outputs cannot change via set_gains (build a new '
+                          'controller)' if swapping else
+                          f'the network has 2n = {2 * n} inputs (give a scalar or n entries)')
+                raise ValueError(f'{name} has {len(value)} entries but this controller has '
+                                 f'n = {n} outputs; {reason}')
+        kv = diagonal('kv', gains.kv, n)
+        error = MimoFilteredError(diagonal('lambdas', gains.lambdas, n))
+        gain = diagonal('adaptation_gain', gains.adaptation_gain,
+                        self._network.n_neurons)[:, np.newaxis]
+        low, high = limit_arrays(gains.effort_min, gains.effort_max, self._m)
+        self._gains, self._kv, self._error, self._gain, self._low, self._high = (
+            gains, kv, error, gain, low, high)
+
+    @property
+    def gains(self) -> Theorem3Gains:
+        """Return the gains in use."""
+        return self._gains
+
+    def set_gains(self, new_gains: Theorem3Gains) -> None:
+        """
+        Validate ``new_gains`` and swap them in (the weights are kept).
+
+        Raises
+        ------
+        ValueError
+            If they are not Theorem3Gains, or their lengths do not fit the controller's n
+            outputs, N neurons or m inputs; the old gains stay in place.
+
+        """
+        if not isinstance(new_gains, Theorem3Gains):
+            raise ValueError(f'gains must be Theorem3Gains (got {type(new_gains).__name__})')
+        self._install(new_gains, swapping=True)
+
+    def reset(self) -> None:
+        """Restore the initial weights."""
+        self._weights[...] = self._initial
+
+    @property
+    def weights(self) -> np.ndarray:
+        """W, shape (N, n) (a copy)."""
+        return self._weights.copy()
+
+    weights_f = weights
+
+    @property
+    def network(self) -> RBFNetwork:
+        """Return the network of f^."""
+        return self._network
+
+    @property
+    def n_outputs(self) -> int:
+        """Return the number of outputs n (reference rows)."""
+        return self._n
+
+    @property
+    def n_inputs(self) -> int:
+        """Return the number of effort entries m."""
+        return self._m
+
+    #: Order of the reference the law needs: columns z1d, z1d', z1d''.
+    order = 2
+
+    def step(self, t: float, dt: float, state: np.ndarray, reference: np.ndarray
+             ) -> StepResult:
+        """
+        Compute the effort for this period and update the weights over dt.
+
+        Parameters
+        ----------
+        t : float
+            Time (s); the law is time invariant, t is for the common interface.
+        dt : float
+            Measured period (s), finite and > 0: the forward Euler step of (41).
+        state : array_like, shape (2n,)
+            z = (z1, z2) of plant (30).
+        reference : array_like, shape (n, >= 3)
+            Row i: z1d_i, z1d_i', z1d_i''.
+
+        Returns
+        -------
+        StepResult
+            Effort (m,) clipped into the limits, and internals (arrays reused between calls).
+
+        Raises
+        ------
+        NonFiniteInput
+            NaN/Inf in the state or reference, a bad dt, g(z) not finite or g g^T singular,
+            or a non-finite effort or update; the weights are then unchanged.
+        ValueError
+            If g(z) does not have shape (n, m).
+
+        """
+        dt = check_dt(dt)
+        n = self._n
+        z = as_state('state', state, (2 * n,))
+        ref = as_reference(reference, n, 3)
+        e, e_dot = self._error.errors(z, ref)
+        r = self._error.filtered(e, e_dot)
+        phi = self._network.basis(z, out=self._phi)
+        f_hat = np.dot(phi, self._weights, out=self._f_hat)
+        g = np.asarray(self._input_gain(z), dtype=float)
+        if g.shape != (n, self._m):
+            raise ValueError(f'input_gain must return shape ({n}, {self._m}) (got {g.shape}); '
+                             'pass n_inputs to the controller for a non-square g')
+        if not all_finite(g):
+            raise NonFiniteInput(f'input_gain g(z) has NaN or Inf entries: {g}')
+        bracket = self._bracket
+        np.multiply(self._kv, r, out=bracket)
+        bracket -= f_hat
+        bracket += self._error.feedforward(e_dot)
+        bracket += ref[:, 2]
+        try:
+            solution = np.linalg.solve(g @ g.T, bracket)
+        except np.linalg.LinAlgError:
+            raise NonFiniteInput(f'g(z) g(z)^T is singular at z = {z}: g must have full row '
+                                 'rank for the right pseudo-inverse of (31)') from None
+        u = np.dot(g.T, solution, out=self._u)
+        if not all_finite(u):
+            raise NonFiniteInput(f'effort u = {u} is not finite')
+        leak = leakage(self._gains.robust_modification, self._gains.sigma,
+                       norm(r))
+        new = adaptation_step(self._weights, phi, r, self._gain, leak, self._initial, dt,
+                              self._new_weights, self._scratch)
+        if not all_finite(new):
+            raise NonFiniteInput('the weight update is not finite; weights left unchanged')
+        self._weights, self._new_weights = new, self._weights
+        clip_effort(u, self._low, self._high, self._effort)
+        internals = self._internals
+        internals[:n] = e
+        internals[n:2 * n] = r
+        internals[2 * n:3 * n] = f_hat
+        internals[3 * n] = norm(self._weights)
+        return StepResult(self._effort, internals)
