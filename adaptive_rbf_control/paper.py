@@ -120,7 +120,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--only', nargs='*', default=None, metavar='NAME',
                         help='scenario names (file stems) to run; all by default')
     parser.add_argument('--duration', type=float, default=None,
-                        help='simulated seconds of every run (default: each scenario\'s own)')
+                        help="simulated seconds of every run (default: each scenario's own)")
     args = parser.parse_args(argv)
     paths = scenario_files()
     if args.only:

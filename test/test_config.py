@@ -2,11 +2,10 @@
 
 from pathlib import Path
 
-import pytest
-from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
-
 from adaptive_rbf_control import parameters
 from adaptive_rbf_control.config import ConfigError, load_scenario
+import pytest
+from rclpy.parameter import parameter_dict_from_yaml_file, parameter_value_to_python
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((ROOT / 'config').glob('*.yaml'))

@@ -179,8 +179,8 @@ def test_leaving_the_valid_region_raises_and_keeps_the_last_state():
 
 
 def test_invalid_initial_state_is_rejected():
-    with pytest.raises(PlantOutOfRange, match='gap = 1.5 is outside'):
-        Simulator(make_plant('mems'), [1.0, 1.5, 0.0], dt=0.001)
+    with pytest.raises(PlantOutOfRange, match='gap = -0.5 must be > 0'):
+        Simulator(make_plant('mems'), [1.0, -0.5, 0.0], dt=0.001)
 
 
 def test_joint_state_uses_the_held_effort():
