@@ -13,7 +13,8 @@ simulator), so an offline run and a lockstep run over DDS give the same numbers.
 """
 
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+import math
+from typing import Callable, Optional, Sequence
 
 from adaptive_rbf_control import factory, metrics
 from adaptive_rbf_control.config import Scenario
@@ -127,15 +128,35 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
                      state_names=tuple(plant.state_names))
 
 
-def summarise(result: RunResult, rms_after_s: float) -> dict:
+def settling_times(result: RunResult, events: Sequence[float], band: float) -> list:
+    """Return, for each event time, how long output 0 takes to stay within ``band`` of y_d.
+
+    Each event's window ends at the next event, so one disturbance does not count as the
+    previous one's failure to settle.
+    """
+    times = []
+    ends = list(events[1:]) + [math.inf]
+    for start, end in zip(events, ends):
+        keep = result.t < end
+        target = float(result.reference[np.searchsorted(result.t, start), 0])
+        times.append(float(metrics.settling_time(result.t[keep], result.output[keep, 0],
+                                                 target, start, band)))
+    return times
+
+
+def summarise(result: RunResult, rms_after_s: float, events: Sequence[float] = (),
+              band: float = 0.01) -> dict:
     """Return the run's figures: RMS error per output (whole run and after adaptation), peaks.
 
     The "after adaptation" RMS is taken over t >= ``rms_after_s``; the paper does not say how
-    its RMS was taken, so both are reported.
+    its RMS was taken, so both are reported. ``events`` (disturbance times) add the settling
+    time after each, into a band of half-width ``band`` around the reference.
     """
     error = result.error
     after = result.t >= rms_after_s
     return {
+        'settling_s': settling_times(result, sorted(events), band),
+        'settling_band': band,
         'scenario': result.scenario,
         'law': result.law,
         'outputs': list(result.output_names),

@@ -12,12 +12,13 @@ writes ``results.json`` (a list of objects with ``scenario``, ``law``, ``rms``, 
 """
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 import sys
 from typing import List, Optional, Sequence
 
-from adaptive_rbf_control import figures
+from adaptive_rbf_control import figures, metrics
 from adaptive_rbf_control.config import ConfigError, load_scenario, scenario_files
 from adaptive_rbf_control.offline import run_offline, RunResult, summarise
 
@@ -28,13 +29,14 @@ def format_table(rows: Sequence[dict]) -> str:
         return ', '.join('%.2g' % v for v in values) if any(values) else '-'
 
     lines = ['| scenario | law | RMS e (whole run) | RMS e (t >= after) | after (s) | '
-             'peak abs(u) | paper RMS | figure |',
-             '|---|---|---|---|---|---|---|---|']
+             'peak abs(u) | settling after disturbances (s) | paper RMS | figure |',
+             '|---|---|---|---|---|---|---|---|---|']
     for row in rows:
-        lines.append('| %s | %s | %s | %s | %g | %s | %s | %s |' % (
+        settling = ', '.join('%.2f' % v for v in row['settling_s']) or '-'
+        lines.append('| %s | %s | %s | %s | %g | %s | %s | %s | %s |' % (
             row['scenario'], row['law'], numbers(row['rms']), numbers(row['rms_after']),
-            row['rms_after_s'], numbers(row['peak_effort']), numbers(row['paper_rms']),
-            row['figure'] or '-'))
+            row['rms_after_s'], numbers(row['peak_effort']), settling,
+            numbers(row['paper_rms']), row['figure'] or '-'))
     return '\n'.join(lines)
 
 
@@ -82,7 +84,9 @@ def run_all(paths: Sequence[Path], out: Path, duration_s: Optional[float] = None
         progress = Progress('[%d/%d] %s' % (index, len(paths), scenario.name), duration)
         result = run_offline(scenario, duration_s=duration, progress=progress)
         progress.done()
-        row = summarise(result, scenario.scenario['rms_after_s'])
+        row = summarise(result, scenario.scenario['rms_after_s'],
+                        events=[time for time, _ in disturbance_events(scenario)],
+                        band=scenario.scenario['settling_band'])
         row.update(paper_rms=scenario.scenario['paper_rms'], figure=scenario.scenario['figure'],
                    description=scenario.scenario['description'])
         rows.append(row)
@@ -112,6 +116,57 @@ def _comparisons(results: dict, out: Path) -> None:
                              title='MEMS actuator: sine output disturbance (Fig. 7)')
 
 
+#: Example 1 with Theorem 2 under the settings discrete time makes matter: the projection's
+#: form, the normalisation of the g network, the switch of the sliding term.
+VARIANTS = (
+    {},
+    {'projection': 'paper'},
+    {'rbf.normalised_g': False},
+    {'rbf.normalised_g': False, 'projection': 'paper'},
+    {'sliding_switch': 'saturation', 'boundary_layer': 0.05},
+    {'sliding_switch': 'tanh', 'boundary_layer': 0.05},
+)
+
+
+def run_variants(path: Path, duration_s: Optional[float] = None) -> List[dict]:
+    """Run ``path`` once per entry of :data:`VARIANTS`; return RMS, g_hat range, chattering."""
+    base = load_scenario(path)
+    rows = []
+    for index, overrides in enumerate(VARIANTS, start=1):
+        controller = dict(base.controller)
+        controller.update(overrides)
+        scenario = dataclasses.replace(base, controller=controller)
+        duration = base.scenario['duration_s'] if duration_s is None else duration_s
+        progress = Progress('[variant %d/%d] %s' % (index, len(VARIANTS), base.name),
+                            duration)
+        result = run_offline(scenario, duration_s=duration, progress=progress)
+        progress.done()
+        g_hat = result.internals[:, result.internal_names.index('g_hat')]
+        summary = summarise(result, base.scenario['rms_after_s'])
+        rows.append({
+            'scenario': base.name, 'variant': overrides, 'rms': summary['rms'],
+            'rms_after': summary['rms_after'], 'peak_effort': summary['peak_effort'],
+            'g_hat_min': float(g_hat.min()), 'g_hat_max': float(g_hat.max()),
+            'ticks_below_g_l': int((g_hat < controller['g_l']).sum()),
+            'effort_variation_per_s': float(metrics.total_variation_rate(result.effort[:, 0],
+                                                                         result.t))})
+    return rows
+
+
+def format_variants(rows: Sequence[dict]) -> str:
+    """Return the variants as a Markdown table."""
+    lines = ['| %s, Theorem 2 with | RMS e | min g_hat | max g_hat | ticks g_hat < g_l | '
+             'peak abs(u) | total variation of u (1/s) |' % (rows[0]['scenario'] if rows
+                                                             else ''),
+             '|---|---|---|---|---|---|---|']
+    for row in rows:
+        label = ', '.join('%s: %s' % item for item in row['variant'].items()) or 'the file'
+        lines.append('| %s | %.2g | %.3g | %.3g | %d | %.3g | %.3g |' % (
+            label, row['rms'][0], row['g_hat_min'], row['g_hat_max'], row['ticks_below_g_l'],
+            row['peak_effort'][0], row['effort_variation_per_s']))
+    return '\n'.join(lines)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``paper``."""
     parser = argparse.ArgumentParser(prog='paper', description=__doc__.split('\n')[0])
@@ -129,13 +184,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             parser.error('unknown scenario %s; known: %s' % (
                 ', '.join(unknown), ', '.join(p.stem for p in paths)))
         paths = [p for p in paths if p.stem in args.only]
+    variants_of = [p for p in paths if p.stem == 'example1_f_g_unknown']
     try:
         rows = run_all(paths, args.out, args.duration)
+        variants = [row for p in variants_of for row in run_variants(p, args.duration)]
     except (ConfigError, ValueError) as error:
         print('paper: %s' % error, file=sys.stderr)
         return 1
+    (args.out / 'variants.json').write_text(json.dumps(variants, indent=2) + '\n')
     print(format_table(rows))
-    print('\nwrote %s and %d figures' % (args.out / 'results.json', len(rows)))
+    if variants:
+        print()
+        print(format_variants(variants))
+    print('\nwrote %s, %s and the figures'
+          % (args.out / 'results.json', args.out / 'variants.json'))
     return 0
 
 

@@ -254,6 +254,8 @@ SCENARIO = (
     _p('duration_s', 10.0, 'simulated time of a run (s)', **POSITIVE, high=1.0e5),
     _p('rms_after_s', 2.0, 'the "after adaptation" RMS is taken over t >= rms_after_s (s)',
        **NON_NEGATIVE),
+    _p('settling_band', 0.01, 'settling time: half-width of the band around the reference '
+       'that a settled output stays in (output unit)', **POSITIVE),
     _p('paper_rms', [0.0], "the paper's RMS error per output (0: the paper gives none)",
        **NON_NEGATIVE),
     _p('figure', '', "the paper's figure this scenario reproduces"),

@@ -1,0 +1,1 @@
+"""The ROS 2 nodes of adaptive_rbf_control."""

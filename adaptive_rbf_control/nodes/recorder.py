@@ -1,0 +1,388 @@
+"""
+The ``recorder`` node: the control loop's topics and configuration into one MCAP file.
+
+The file follows rosbag2's MCAP layout (see :mod:`adaptive_rbf_control.recording`), so
+``ros2 bag info``, ``ros2 bag play`` and Foxglove open it. What is recorded:
+
+- the topics of ``topics`` (relative names resolve in the recorder's namespace, like the loop's
+  own), as the serialized bytes received (``raw=True``: nothing is decoded or re-encoded).
+  Each is subscribed as soon as it has a publisher, its type taken from the graph and its QoS
+  adapted to the publishers' offers (reliable / transient local only when every publisher
+  offers it, as rosbag2 does), with a keep-last depth of ``qos_depth``. A topic without a
+  publisher after ``discovery_timeout_s`` is reported once and still picked up when one
+  appears;
+- ``/parameter_events``, so every parameter change of the run (``ros2 param set``) is in the
+  log with its time;
+- one ``parameters`` metadata record per node of the run: every parameter and its value when
+  the node was first seen, read with the node's standard ``list_parameters`` and
+  ``get_parameters`` services (what ``ros2 param dump`` does). The recorder's own parameters
+  are written the same way.
+
+SIGINT and SIGTERM finish the file and exit 0: the recorder takes what DDS has already
+delivered for another 0.25 s, then writes the last chunk, the rosbag2 metadata and the summary.
+After a SIGKILL, everything but the open chunk is readable: at most ``chunk_size`` bytes of
+messages (plus one) and at most ``chunk_duration_s`` + 0.1 s of them are lost.
+
+Times: a message's log time is the recorder's ROS clock when it arrived (system time, or
+``/clock`` with ``use_sim_time``), its publish time the same, since rclpy's EventsExecutor
+(7.1.6) fails on subscriptions that ask for the message info.
+"""
+
+from datetime import datetime
+from functools import partial
+import signal
+import sys
+import time
+from typing import Dict, List, Optional, Tuple
+
+from adaptive_rbf_control.recording import (
+    DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE, MIN_CHUNK_SIZE, PARAMETERS_METADATA_NAME,
+    parameters_record, QosProfile, RecordingError, RecordingWriter)
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.srv import GetParameters, ListParameters
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+DEFAULT_TOPICS = ['state', 'reference', 'effort', 'controller/internals', '/clock',
+                  '/parameter_events', '/diagnostics']
+GRAPH_PERIOD_S = 0.1
+# After a stop signal, keep taking what DDS has already delivered for this long.
+DRAIN_S = 0.25
+
+
+def offered_profile(qos: QoSProfile) -> QosProfile:
+    """Convert an rclpy QoS profile (as the graph reports a publisher's) to the record form."""
+    return QosProfile(
+        history=qos.history.name.lower(), depth=int(qos.depth),
+        reliability=qos.reliability.name.lower(), durability=qos.durability.name.lower(),
+        deadline_ns=int(qos.deadline.nanoseconds), lifespan_ns=int(qos.lifespan.nanoseconds),
+        liveliness=qos.liveliness.name.lower(),
+        liveliness_lease_duration_ns=int(qos.liveliness_lease_duration.nanoseconds),
+        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
+
+
+def subscription_qos(offers: List[QoSProfile], depth: int) -> QoSProfile:
+    """Return a QoS that matches every offer: rosbag2's adapt_request_to_offers."""
+    reliable = bool(offers) and all(
+        q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
+    transient = bool(offers) and all(
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
+
+
+def parameter_value(value) -> object:
+    """Return the Python value of an ``rcl_interfaces/msg/ParameterValue``."""
+    kind = value.type
+    if kind == ParameterType.PARAMETER_BOOL:
+        return bool(value.bool_value)
+    if kind == ParameterType.PARAMETER_INTEGER:
+        return int(value.integer_value)
+    if kind == ParameterType.PARAMETER_DOUBLE:
+        return float(value.double_value)
+    if kind == ParameterType.PARAMETER_STRING:
+        return str(value.string_value)
+    if kind == ParameterType.PARAMETER_BYTE_ARRAY:
+        return [int.from_bytes(b, 'little') if isinstance(b, bytes) else int(b)
+                for b in value.byte_array_value]
+    if kind == ParameterType.PARAMETER_BOOL_ARRAY:
+        return [bool(v) for v in value.bool_array_value]
+    if kind == ParameterType.PARAMETER_INTEGER_ARRAY:
+        return [int(v) for v in value.integer_array_value]
+    if kind == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        return [float(v) for v in value.double_array_value]
+    if kind == ParameterType.PARAMETER_STRING_ARRAY:
+        return [str(v) for v in value.string_array_value]
+    return None
+
+
+def _type_class(type_name: str):
+    """Import the Python class of ``pkg/msg/Type``."""
+    package, kind, name = type_name.split('/')
+    module = __import__('%s.%s' % (package, kind), fromlist=[name])
+    return getattr(module, name)
+
+
+class _ParameterSnapshot:
+    """Reading one node's parameters: list, then get, then one metadata record."""
+
+    def __init__(self, recorder: 'Recorder', node_name: str, first_seen: float) -> None:
+        self.node_name = node_name
+        self.first_seen = first_seen
+        self.done = False
+        self.pending = False
+        self._recorder = recorder
+        self._list = recorder.create_client(ListParameters, node_name + '/list_parameters')
+        self._get = recorder.create_client(GetParameters, node_name + '/get_parameters')
+        self._names: List[str] = []
+
+    def step(self) -> None:
+        """Send the next request when the services are there and nothing is in flight."""
+        if self.done or self.pending or self._list is None:
+            return
+        if not (self._list.service_is_ready() and self._get.service_is_ready()):
+            return
+        self.pending = True
+        request = ListParameters.Request()
+        request.depth = ListParameters.Request.DEPTH_RECURSIVE
+        self._list.call_async(request).add_done_callback(self._on_list)
+
+    def _on_list(self, future) -> None:
+        response = future.result()
+        if response is None:
+            self.pending = False
+            return
+        self._names = list(response.result.names)
+        request = GetParameters.Request()
+        request.names = self._names
+        self._get.call_async(request).add_done_callback(self._on_get)
+
+    def _on_get(self, future) -> None:
+        response = future.result()
+        self.pending = False
+        if response is None:
+            return
+        values = {name: parameter_value(value)
+                  for name, value in zip(self._names, response.values)}
+        self._recorder.write_parameters(self.node_name, values)
+        self.done = True
+
+    def release(self) -> None:
+        """Destroy the service clients (outside their own callbacks)."""
+        self.done = True
+        if self._list is not None:
+            self._recorder.destroy_client(self._list)
+            self._recorder.destroy_client(self._get)
+            self._list = self._get = None
+
+
+class Recorder(Node):
+    """
+    Record topics and parameters of a run to an MCAP file (see the module notes).
+
+    Raises
+    ------
+    RecordingError
+        At construction, when the output cannot be created.
+
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('recorder', **kwargs)
+        read_only = {'read_only': True}
+        self.declare_parameter('output', '', ParameterDescriptor(
+            description='the MCAP file to write (missing directories are created); empty: '
+            'recording_<date>-<time>.mcap in the working directory', **read_only))
+        self.declare_parameter('topics', list(DEFAULT_TOPICS), ParameterDescriptor(
+            description="topics to record; relative names resolve in the recorder's "
+            'namespace', **read_only))
+        self.declare_parameter('chunk_size', DEFAULT_CHUNK_SIZE, ParameterDescriptor(
+            description='close a chunk at this many bytes (>= %d): the most message data a '
+            'SIGKILL can lose' % MIN_CHUNK_SIZE, **read_only))
+        self.declare_parameter('chunk_duration_s', DEFAULT_CHUNK_DURATION_S, ParameterDescriptor(
+            description='close a chunk open this long (s, > 0): with %.1f s of graph polling, '
+            'the longest span of messages a SIGKILL can lose' % GRAPH_PERIOD_S, **read_only))
+        self.declare_parameter('compression', 'auto', ParameterDescriptor(
+            description='chunk compression: auto (zstd, else lz4, else none), zstd, lz4 or '
+            'none', **read_only))
+        self.declare_parameter('fsync', True, ParameterDescriptor(
+            description='fsync after every finished chunk (true) or only on close (false)',
+            **read_only))
+        self.declare_parameter('overwrite', False, ParameterDescriptor(
+            description='replace an existing output file', **read_only))
+        self.declare_parameter('discovery_timeout_s', 5.0, ParameterDescriptor(
+            description="how long to wait for the topics' publishers and the nodes' "
+            'parameter services before reporting them missing (s)', **read_only))
+        self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
+            description='keep-last depth of the subscriptions (messages buffered while the '
+            'recorder is busy)', **read_only))
+        self.declare_parameter('record_parameters', True, ParameterDescriptor(
+            description="write every node's parameters as metadata records", **read_only))
+
+        output = self.get_parameter('output').value or datetime.now().strftime(
+            'recording_%Y%m%d-%H%M%S.mcap')
+        self._wanted = [self.resolve_topic_name(name)
+                        for name in self.get_parameter('topics').value]
+        self._discovery_timeout = float(self.get_parameter('discovery_timeout_s').value)
+        self._qos_depth = int(self.get_parameter('qos_depth').value)
+        self._record_parameters = bool(self.get_parameter('record_parameters').value)
+        if self._qos_depth < 1:
+            raise ValueError('qos_depth must be an integer >= 1 (got %d)' % self._qos_depth)
+        self.failure: Optional[RecordingError] = None
+        self.stop_requested = False
+        self._writer = RecordingWriter(
+            output, chunk_size=int(self.get_parameter('chunk_size').value),
+            chunk_duration_s=float(self.get_parameter('chunk_duration_s').value),
+            compression=str(self.get_parameter('compression').value),
+            fsync=bool(self.get_parameter('fsync').value),
+            overwrite=bool(self.get_parameter('overwrite').value))
+        self._recorded: Dict[str, object] = {}
+        self._snapshots: Dict[str, _ParameterSnapshot] = {}
+        self._started = time.monotonic()
+        self._missing_reported = False
+        self.get_logger().info('recording %s to %s (chunks of %d bytes or %.2f s, %s)' % (
+            ', '.join(self._wanted), self._writer.path, self._writer.chunk_size,
+            self._writer.chunk_duration_s, self._writer.compression))
+        if self._record_parameters:
+            own = {name: parameter.value
+                   for name, parameter in self.get_parameters_by_prefix('').items()}
+            self.write_parameters(self.get_fully_qualified_name(), own)
+        self._graph_timer = self.create_timer(GRAPH_PERIOD_S, self._poll_graph)
+
+    @property
+    def output(self) -> str:
+        """Return the file being written."""
+        return str(self._writer.path)
+
+    @property
+    def subscribed_topics(self) -> Tuple[str, ...]:
+        """Return the topics subscribed so far."""
+        return tuple(self._recorded)
+
+    def _fail(self, error: RecordingError) -> None:
+        if self.failure is None:
+            self.failure = error
+            self.get_logger().error(str(error))
+        self.stop_requested = True
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        if self.failure is not None:
+            return
+        try:
+            self._writer.write(topic, data, self.get_clock().now().nanoseconds)
+        except RecordingError as error:
+            self._fail(error)
+
+    def write_parameters(self, node_name: str, values: Dict[str, object]) -> None:
+        """Write one node's parameters as a ``parameters`` metadata record."""
+        try:
+            self._writer.add_metadata(PARAMETERS_METADATA_NAME, parameters_record(
+                node_name, values, self.get_clock().now().nanoseconds))
+        except RecordingError as error:
+            self._fail(error)
+
+    def _poll_graph(self) -> None:
+        if self.failure is not None:
+            return
+        try:
+            self._writer.poll()
+        except RecordingError as error:
+            self._fail(error)
+            return
+        types = dict(self.get_topic_names_and_types())
+        for topic in self._wanted:
+            if topic not in self._recorded and topic in types:
+                self._subscribe(topic, types[topic])
+        if self._record_parameters:
+            self._poll_nodes()
+        waited = time.monotonic() - self._started
+        if not self._missing_reported and waited > self._discovery_timeout:
+            self._missing_reported = True
+            missing = [t for t in self._wanted if t not in self._recorded]
+            if missing:
+                self.get_logger().warning(
+                    'no publisher after %.1f s for %s; recording them once one appears' % (
+                        self._discovery_timeout, ', '.join(missing)))
+
+    def _subscribe(self, topic: str, type_names: List[str]) -> None:
+        infos = self.get_publishers_info_by_topic(topic)
+        offers = [info.qos_profile for info in infos]
+        if not offers:
+            return
+        if len(type_names) > 1:
+            self.get_logger().warning('topic %s has several types %s; recording %s' % (
+                topic, type_names, type_names[0]))
+        type_name = type_names[0]
+        type_hash = next((str(i.topic_type_hash) for i in infos
+                          if str(i.topic_type_hash).startswith('RIHS')), '')
+        try:
+            message_type = _type_class(type_name)
+            self._writer.add_topic(topic, type_name, [offered_profile(q) for q in offers],
+                                   type_hash=type_hash)
+        except RecordingError as error:
+            self._fail(error)
+            return
+        except (ImportError, AttributeError, LookupError, ValueError) as error:
+            self.get_logger().error('cannot record %s (%s): %s' % (topic, type_name, error))
+            self._recorded[topic] = None
+            return
+        self._recorded[topic] = self.create_subscription(
+            message_type, topic, partial(self._on_message, topic),
+            subscription_qos(offers, self._qos_depth), raw=True)
+        self.get_logger().info('recording %s [%s]' % (topic, type_name))
+
+    def _poll_nodes(self) -> None:
+        now = time.monotonic()
+        me = self.get_fully_qualified_name()
+        for name, namespace in self.get_node_names_and_namespaces():
+            if name.startswith('_'):
+                continue
+            full = (namespace.rstrip('/') + '/' + name)
+            if full == me or full in self._snapshots:
+                continue
+            self._snapshots[full] = _ParameterSnapshot(self, full, now)
+        for snapshot in self._snapshots.values():
+            if snapshot.done:
+                snapshot.release()
+                continue
+            snapshot.step()
+            if not snapshot.pending and now - snapshot.first_seen > self._discovery_timeout:
+                self.get_logger().warning('no parameter services on %s after %.1f s; its '
+                                          'parameters are not recorded' % (
+                                              snapshot.node_name, self._discovery_timeout))
+                snapshot.release()
+
+    def finish(self) -> None:
+        """Close the file: last chunk, rosbag2 metadata, summary. Safe to call twice."""
+        if self._writer.closed:
+            return
+        try:
+            self._writer.close()
+        except RecordingError as error:
+            self._fail(error)
+            return
+        counts = {t: i.message_count for t, i in self._writer.topics.items()}
+        self.get_logger().info('wrote %d messages to %s: %s' % (
+            sum(counts.values()), self._writer.path,
+            ', '.join('%s %d' % item for item in counts.items()) or 'no topics'))
+
+
+def main(args=None) -> int:
+    """Run the recorder until SIGINT or SIGTERM; return the exit status."""
+    rclpy.init(args=args)
+    recorder = None
+    status = 0
+    try:
+        try:
+            recorder = Recorder()
+        except (RecordingError, ValueError) as error:
+            print('recorder: %s' % error, file=sys.stderr)
+            return 1
+        # A signal only asks the loop to stop, so it never lands in the middle of a write.
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, lambda *_: setattr(recorder, 'stop_requested', True))
+        executor = EventsExecutor()
+        executor.add_node(recorder)
+        while rclpy.ok() and not recorder.stop_requested:
+            executor.spin_once(timeout_sec=0.1)
+        drain_until = time.monotonic() + DRAIN_S
+        while rclpy.ok() and recorder.failure is None and time.monotonic() < drain_until:
+            executor.spin_once(timeout_sec=0.01)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if recorder is not None:
+            recorder.finish()
+            status = 1 if recorder.failure is not None else 0
+            recorder.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,125 @@
+"""Shared fixtures: an environment of its own for every test that starts ROS 2 processes."""
+
+import itertools
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# Domains 100..232 (Fast DDS allows up to 232); each test of a run takes the next one, starting
+# at an offset from the pid so that runs side by side rarely meet.
+_FIRST_DOMAIN = 100
+_DOMAIN_COUNT = 133
+_domains = itertools.count((os.getpid() % 50))
+
+
+def _prepend(path: str, current: str) -> str:
+    parts = [p for p in current.split(os.pathsep) if p]
+    return os.pathsep.join([path] + [p for p in parts if p != path])
+
+
+@pytest.fixture
+def ros_env(monkeypatch) -> dict:
+    """
+    Return an environment for ROS 2 subprocesses, with a ROS_DOMAIN_ID unique in the run.
+
+    DDS stays on loopback, Fast DDS is the RMW, the venv prefix is in AMENT_PREFIX_PATH and
+    the repository root in PYTHONPATH. The same variables are set in this process for the
+    test's duration, so an rclpy context made here joins the same domain.
+    """
+    domain = _FIRST_DOMAIN + next(_domains) % _DOMAIN_COUNT
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
+    env['AMENT_PREFIX_PATH'] = _prepend(sys.prefix, env.get('AMENT_PREFIX_PATH', ''))
+    env['PYTHONPATH'] = _prepend(str(ROOT), env.get('PYTHONPATH', ''))
+    env['PYTHONUNBUFFERED'] = '1'
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION',
+                'AMENT_PREFIX_PATH'):
+        monkeypatch.setenv(key, env[key])
+    return env
+
+
+@pytest.fixture
+def rclpy_context(ros_env):
+    """Yield an initialised rclpy Context in the test's own domain; shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+    context = Context()
+    rclpy.init(context=context, domain_id=int(ros_env['ROS_DOMAIN_ID']))
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+class NodeProcess:
+    """A ROS 2 process started by a test, its stdout and stderr in files."""
+
+    def __init__(self, name: str, args, env: dict, directory: Path) -> None:
+        self.name = name
+        self.stdout_path = directory / ('%s.out' % name)
+        self.stderr_path = directory / ('%s.err' % name)
+        with open(self.stdout_path, 'w') as out, open(self.stderr_path, 'w') as err:
+            self.popen = subprocess.Popen([sys.executable, *args], env=env, stdout=out,
+                                          stderr=err, stdin=subprocess.DEVNULL, cwd=ROOT)
+
+    def stdout(self) -> str:
+        """Return what it printed so far."""
+        return self.stdout_path.read_text()
+
+    def stderr(self) -> str:
+        """Return what it wrote to stderr so far."""
+        return self.stderr_path.read_text()
+
+    def stop(self, signum: int = signal.SIGINT, timeout: float = 20.0) -> int:
+        """Send ``signum`` (if it still runs) and return its exit status (killed on timeout)."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(signum)
+        try:
+            return self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait()
+            raise AssertionError('%s did not exit within %.0f s of signal %d' % (
+                self.name, timeout, signum))
+
+    def wait(self, timeout: float = 60.0) -> int:
+        """Wait for it to exit by itself and return its status."""
+        try:
+            return self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait()
+            raise AssertionError('%s did not exit within %.0f s' % (self.name, timeout))
+
+
+@pytest.fixture
+def node_processes(ros_env, tmp_path):
+    """Yield ``start(name, *args)``: run ``python *args`` as a process in the test's domain.
+
+    Processes still running at the end of the test get SIGINT, then SIGKILL after 10 s.
+    """
+    started = []
+
+    def start(name: str, *args: str) -> NodeProcess:
+        process = NodeProcess(name, args, ros_env, tmp_path)
+        started.append(process)
+        return process
+
+    yield start
+    for process in started:
+        if process.popen.poll() is None:
+            process.popen.send_signal(signal.SIGINT)
+    for process in started:
+        try:
+            process.popen.wait(10.0)
+        except subprocess.TimeoutExpired:
+            process.popen.kill()
+            process.popen.wait()
