@@ -7,11 +7,12 @@ Both have the laws' interface: ``step(t, dt, state, reference) -> StepResult``,
 
 from dataclasses import dataclass
 import math
+import operator
 from typing import Callable, Sequence
 
 from adaptive_rbf_control.laws.common import (
-    all_finite, as_reference, as_state, check_dt, choice, clip_effort, effort_limits,
-    limit_arrays, NonFiniteInput, positive_number, scalar_or_vector, StepResult)
+    as_reference, as_state, check_dt, choice, effort_limits, limit_arrays, NonFiniteInput,
+    positive_number, scalar_or_vector, StepResult)
 import numpy as np
 import scipy.linalg
 
@@ -135,11 +136,10 @@ class PIDController:
         self._m = m = int(n_outputs)
         self._positions = _output_index(output_index, m)
         self._rates = self._positions + m
+        self._position_list = self._positions.tolist()
+        self._rate_list = self._rates.tolist()
+        self._state_size = int(self._rates.max()) + 1
         self._integral = np.zeros(m)
-        self._new_integral = np.zeros(m)
-        self._e = np.empty(m)
-        self._e_dot = np.empty(m)
-        self._u_unsat = np.empty(m)
         self._effort = np.empty(m)
         self.internal_names = (_indexed('e', m) + _indexed('e_dot', m)
                                + _indexed('integral', m) + _indexed('u_unsat', m))
@@ -161,8 +161,8 @@ class PIDController:
                           else value.copy())
         low, high = limit_arrays(gains.effort_min, gains.effort_max, m)
         self._gains = gains
-        self._kp, self._ki, self._kd = arrays
-        self._low, self._high = low, high
+        self._kp, self._ki, self._kd = (tuple(a.tolist()) for a in arrays)
+        self._low, self._high = tuple(low.tolist()), tuple(high.tolist())
 
     @property
     def gains(self) -> PIDGains:
@@ -224,40 +224,37 @@ class PIDController:
         dt = check_dt(dt)
         m = self._m
         x = np.asarray(state, dtype=float)
-        if x.ndim != 1 or x.size <= self._rates.max():
-            raise ValueError(f'state must be 1-D with at least {self._rates.max() + 1} entries '
+        if x.ndim != 1 or x.size < self._state_size:
+            raise ValueError(f'state must be 1-D with at least {self._state_size} entries '
                              f'(outputs at {tuple(self._positions)}, rates m further) (got '
                              f'shape {x.shape})')
-        ref = as_reference(reference, m, 2)
-        y = x[self._positions]
-        y_dot = x[self._rates]
-        if not (all_finite(y) and all_finite(y_dot)):
+        ref = as_reference(reference, m, 2).tolist()
+        # Per axis on Python floats, in the order of the Notes: for a few axes a numpy call
+        # costs more than the arithmetic.
+        values = x.tolist()
+        y = [values[i] for i in self._position_list]
+        y_dot = [values[i] for i in self._rate_list]
+        if not all(map(math.isfinite, y + y_dot)):
             raise NonFiniteInput(f'state has NaN or Inf entries: {x}')
-        e = np.subtract(ref[:, 0], y, out=self._e)
-        e_dot = np.subtract(ref[:, 1], y_dot, out=self._e_dot)
-        u_unsat = self._u_unsat
-        np.multiply(self._kp, e, out=u_unsat)
-        u_unsat += self._integral
-        u_unsat += self._kd * e_dot
-        effort = clip_effort(u_unsat, self._low, self._high, self._effort)
-        new = self._new_integral
-        np.multiply(self._ki, e, out=new)
-        new *= dt
+        e = [row[0] - v for row, v in zip(ref, y)]
+        e_dot = [row[1] - v for row, v in zip(ref, y_dot)]
+        integral = self._integral.tolist()
+        u_unsat = [kp * a + i + kd * b
+                   for kp, a, i, kd, b in zip(self._kp, e, integral, self._kd, e_dot)]
+        effort = [min(max(u, low), high) for u, low, high in zip(u_unsat, self._low, self._high)]
+        new = [ki * a * dt for ki, a in zip(self._ki, e)]
         if self._gains.anti_windup == 'back_calculation':
-            new += min(dt / self._gains.tracking_time, 1.0) * (effort - u_unsat)
+            back = min(dt / self._gains.tracking_time, 1.0)
+            new = [n + back * (v - u) for n, v, u in zip(new, effort, u_unsat)]
         else:
-            pushing = self._ki * e
-            held = ((u_unsat > self._high) & (pushing > 0)) | ((u_unsat < self._low)
-                                                               & (pushing < 0))
-            new[held] = 0.0
-        new += self._integral
-        self._integral, self._new_integral = new, self._integral
-        internals = self._internals
-        internals[:m] = e
-        internals[m:2 * m] = e_dot
-        internals[2 * m:3 * m] = self._integral
-        internals[3 * m:] = u_unsat
-        return StepResult(effort, internals)
+            new = [0.0 if (u > high and ki * a > 0) or (u < low and ki * a < 0) else n
+                   for n, u, high, low, ki, a in zip(new, u_unsat, self._high, self._low,
+                                                     self._ki, e)]
+        integral = [n + i for n, i in zip(new, integral)]
+        self._integral[:] = integral
+        self._effort[:] = effort
+        self._internals[:] = e + e_dot + integral + u_unsat
+        return StepResult(self._effort, self._internals)
 
 
 @dataclass(frozen=True)
@@ -460,15 +457,15 @@ class LQRController:
         self._low, self._high = limit_arrays(low, high, m)
         self._gain = gain
         self.design_result: LQRDesign | None = None
-        mapped = [j for j, entry in enumerate(self._map) if entry is not None]
-        self._mapped_states = np.array(mapped, dtype=int)
-        self._mapped_outputs = np.array([self._map[j][0] for j in mapped], dtype=int)
-        self._mapped_orders = np.array([self._map[j][1] for j in mapped], dtype=int)
-        self._output_states = np.array([self._map.index((i, 0)) for i in range(n_outputs)])
-        self._order = int(self._mapped_orders.max()) if mapped else 0
-        self._x_ref = self._x_eq.copy()
-        self._deviation = np.empty(n_states)
-        self._u_unsat = np.empty(m)
+        # (state j, output i, derivative k) with x_ref_j = y_d_i^(k).
+        self._mapping = [(j, entry[0], entry[1]) for j, entry in enumerate(self._map)
+                         if entry is not None]
+        self._output_list = [self._map.index((i, 0)) for i in range(n_outputs)]
+        self._order = max((k for _, _, k in self._mapping), default=0)
+        self._x_eq_list = self._x_eq.tolist()
+        self._u_eq_list = self._u_eq.tolist()
+        self._gain_rows = gain.tolist()
+        self._low_list, self._high_list = self._low.tolist(), self._high.tolist()
         self._effort = np.empty(m)
         self.internal_names = _indexed('e', n_outputs) + _indexed('u_unsat', m)
         self._internals = np.zeros(n_outputs + m)
@@ -566,17 +563,19 @@ class LQRController:
 
         """
         check_dt(dt)
-        x = as_state('state', state, self._x_eq.shape)
-        ref = as_reference(reference, self._n_outputs, self._order + 1)
-        self._x_ref[self._mapped_states] = ref[self._mapped_outputs, self._mapped_orders]
-        deviation = np.subtract(x, self._x_ref, out=self._deviation)
-        u_unsat = np.dot(self._gain, deviation, out=self._u_unsat)
-        np.subtract(self._u_eq, u_unsat, out=u_unsat)
-        effort = clip_effort(u_unsat, self._low, self._high, self._effort)
-        n = self._n_outputs
-        self._internals[:n] = -deviation[self._output_states]
-        self._internals[n:] = u_unsat
-        return StepResult(effort, self._internals)
+        x = as_state('state', state, self._x_eq.shape).tolist()
+        ref = as_reference(reference, self._n_outputs, self._order + 1).tolist()
+        # On Python floats: for a few states a numpy call costs more than the arithmetic.
+        x_ref = list(self._x_eq_list)
+        for j, i, k in self._mapping:
+            x_ref[j] = ref[i][k]
+        deviation = [a - b for a, b in zip(x, x_ref)]
+        u_unsat = [u_eq - sum(map(operator.mul, row, deviation))
+                   for u_eq, row in zip(self._u_eq_list, self._gain_rows)]
+        self._effort[:] = [min(max(u, low), high)
+                           for u, low, high in zip(u_unsat, self._low_list, self._high_list)]
+        self._internals[:] = [-deviation[j] for j in self._output_list] + u_unsat
+        return StepResult(self._effort, self._internals)
 
 
 def linearise(func: Callable[[np.ndarray, np.ndarray], np.ndarray], x_eq: np.ndarray,

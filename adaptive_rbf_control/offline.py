@@ -161,7 +161,8 @@ def summarise(result: RunResult, rms_after_s: float, events: Sequence[float] = (
         'law': result.law,
         'outputs': list(result.output_names),
         'rms': [float(metrics.rms(error[:, j])) for j in range(error.shape[1])],
-        'rms_after': [float(metrics.rms(error[after, j])) for j in range(error.shape[1])],
+        'rms_after': [float(metrics.rms(error[after, j])) if after.any() else None
+                      for j in range(error.shape[1])],
         'rms_after_s': rms_after_s,
         'peak_error': [float(metrics.peak(error[:, j])) for j in range(error.shape[1])],
         'peak_effort': [float(metrics.peak(result.effort[:, i]))

@@ -2,10 +2,12 @@
 
 Usage::
 
-    paper [--out runs/paper] [--only NAME ...] [--duration S]
+    paper [--out runs/paper] [--only NAME ...] [--duration S] [--source dds|offline]
 
-For each scenario file in ``config/`` it runs the scenario with the offline runner (the same
-controller object and arithmetic as the ROS loop), prints one row per scenario — law, RMS
+For each scenario file in ``config/`` it runs the scenario over ROS 2 with the ``scenario``
+runner (lockstep simulated time), records it to ``<out>/<scenario>.mcap`` and reads the numbers
+and figures back from the recording (``--source offline``: the offline runner, the same
+controller object and arithmetic without ROS). It prints one row per scenario — law, RMS
 error per output over the whole run and after adaptation, peak |u|, the paper's figure — and
 writes ``results.json`` (a list of objects with ``scenario``, ``law``, ``rms``, ``rms_after``,
 ``paper_rms``, ...) and PNG figures like the paper's Figs. 3-9 into ``--out``.
@@ -15,10 +17,11 @@ import argparse
 import dataclasses
 import json
 from pathlib import Path
+import subprocess
 import sys
 from typing import List, Optional, Sequence
 
-from adaptive_rbf_control import figures, metrics
+from adaptive_rbf_control import figures, metrics, replay
 from adaptive_rbf_control.config import ConfigError, load_scenario, scenario_files
 from adaptive_rbf_control.offline import run_offline, RunResult, summarise
 
@@ -26,7 +29,8 @@ from adaptive_rbf_control.offline import run_offline, RunResult, summarise
 def format_table(rows: Sequence[dict]) -> str:
     """Return the results as a Markdown table (one line per scenario)."""
     def numbers(values):
-        return ', '.join('%.2g' % v for v in values) if any(values) else '-'
+        return ', '.join('-' if v is None else '%.2g' % v for v in values) if any(values) \
+            else '-'
 
     lines = ['| scenario | law | RMS e (whole run) | RMS e (t >= after) | after (s) | '
              'peak abs(u) | settling after disturbances (s) | paper RMS | figure |',
@@ -73,17 +77,44 @@ def disturbance_events(scenario) -> list:
         if kind != 'none']
 
 
-def run_all(paths: Sequence[Path], out: Path, duration_s: Optional[float] = None) -> List[dict]:
-    """Run the scenarios, write results.json and the figures into ``out``; return the rows."""
+def run_recorded(path: Path, out: Path, duration_s: float, label: str) -> RunResult:
+    """Run ``path`` over DDS (the ``scenario`` runner, lockstep), record it, read it back.
+
+    The figures and the table then come from the recording, as ``replay`` would read it.
+    """
+    recording = out / (path.stem + '.mcap')
+    print('%s: running over DDS, recording %s (%.1f s simulated)'
+          % (label, recording, duration_s), file=sys.stderr, flush=True)
+    done = subprocess.run([sys.executable, '-m', 'adaptive_rbf_control.scenario', str(path),
+                           '--duration', repr(duration_s), '--record', str(recording)],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    if done.returncode != 0:
+        raise ValueError('%s: the scenario run failed (exit %d):\n%s' % (
+            path, done.returncode, done.stdout[-2000:]))
+    return replay.to_run_result(replay.load(recording))
+
+
+def run_all(paths: Sequence[Path], out: Path, duration_s: Optional[float] = None,
+            source: str = 'dds') -> List[dict]:
+    """Run the scenarios, write results.json and the figures into ``out``; return the rows.
+
+    ``source`` is ``dds`` (each scenario run over ROS and recorded; the numbers come from the
+    recording) or ``offline`` (the offline runner, no ROS).
+    """
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     results = {}
     for index, path in enumerate(paths, start=1):
         scenario = load_scenario(path)
         duration = scenario.scenario['duration_s'] if duration_s is None else duration_s
-        progress = Progress('[%d/%d] %s' % (index, len(paths), scenario.name), duration)
-        result = run_offline(scenario, duration_s=duration, progress=progress)
-        progress.done()
+        label = '[%d/%d] %s' % (index, len(paths), scenario.name)
+        if source == 'dds':
+            result = run_recorded(path, out, duration, label)
+        else:
+            progress = Progress(label, duration)
+            result = run_offline(scenario, duration_s=duration, progress=progress)
+            progress.done()
+        result.scenario = scenario.name
         row = summarise(result, scenario.scenario['rms_after_s'],
                         events=[time for time, _ in disturbance_events(scenario)],
                         band=scenario.scenario['settling_band'])
@@ -176,6 +207,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='scenario names (file stems) to run; all by default')
     parser.add_argument('--duration', type=float, default=None,
                         help="simulated seconds of every run (default: each scenario's own)")
+    parser.add_argument('--source', choices=('dds', 'offline'), default='dds',
+                        help='dds: run each scenario over ROS (lockstep) and take the numbers '
+                        'and figures from its recording (default); offline: the offline '
+                        'runner, no ROS')
     args = parser.parse_args(argv)
     paths = scenario_files()
     if args.only:
@@ -186,7 +221,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         paths = [p for p in paths if p.stem in args.only]
     variants_of = [p for p in paths if p.stem == 'example1_f_g_unknown']
     try:
-        rows = run_all(paths, args.out, args.duration)
+        rows = run_all(paths, args.out, args.duration, args.source)
         variants = [row for p in variants_of for row in run_variants(p, args.duration)]
     except (ConfigError, ValueError) as error:
         print('paper: %s' % error, file=sys.stderr)

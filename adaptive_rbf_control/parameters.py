@@ -141,6 +141,12 @@ def _p(name, default, description, **kw) -> ParameterSpec:
 
 POSITIVE = {'low': 0.0, 'low_open': True}
 NON_NEGATIVE = {'low': 0.0}
+#: What a node applies when it has no valid command to apply (see ``safe_effort``).
+SAFE_EFFORTS = ('zero', 'hold')
+#: Default of both watchdogs (s): 20 periods at 1 kHz. On a loaded 2-core machine the
+#: wall-time loop's state gaps measured p99.9 5.4 ms with a few over 10 ms in 18 s; a timeout
+#: of a few periods would trip on those scheduling stalls, this one only on a real outage.
+WATCHDOG_TIMEOUT_S = 0.02
 
 CONTROLLER = (
     _p('law', 'theorem2', 'control law: theorem1 (f unknown, g known), theorem2 (f and g '
@@ -205,6 +211,16 @@ CONTROLLER = (
        read_only=True),
     _p('g_hat_initial', 2.0, "initial estimate g_hat of g, scaled into the g network's "
        'weights at start; must exceed g_l (theorem2)', read_only=True, **POSITIVE),
+    _p('state_timeout_s', WATCHDOG_TIMEOUT_S, 'watchdog: with no valid state for this long '
+       '(wall time, s; at least 2 periods) the controller publishes safe_effort and freezes '
+       'adaptation until a state comes (with use_sim_time it only reports the stall)',
+       read_only=True, **POSITIVE, high=60.0),
+    _p('safe_effort', 'zero', 'effort published when none can be computed (stale or refused '
+       'input, shutdown): zero (0 clipped into the effort limits) or hold (the last effort '
+       'computed)', read_only=True, choices=SAFE_EFFORTS),
+    _p('stamp_tolerance_s', 0.1, 'a state or reference stamped further than this ahead of '
+       "the controller's clock is refused (s); the clocks of two hosts must agree within it",
+       read_only=True, **POSITIVE, high=3600.0),
 )
 
 REFERENCE = (
@@ -236,6 +252,9 @@ SIMULATOR = (
        'has arrived, publishing /clock (simulated time; run the others with use_sim_time); '
        'false: a wall-time timer, as the controller and reference run by default',
        read_only=True),
+    _p('start_subscribers', 1, 'lockstep: step 0 is published once state has this many '
+       'subscribers (the controller; the scenario runner asks for one more when it records)',
+       read_only=True, low=1, high=100),
     _p('disturbance_kinds', ['none'], 'output disturbances: step or sine, one per '
        'disturbance (none: no disturbance)', read_only=True, choices=('none', 'step', 'sine')),
     _p('disturbance_times_s', [0.0], 'time of each step, or start of each sine (s)',
@@ -246,6 +265,12 @@ SIMULATOR = (
        read_only=True, **NON_NEGATIVE),
     _p('disturbance_frequencies_hz', [0.0], 'frequency of each sine (Hz)', read_only=True,
        **NON_NEGATIVE),
+    _p('effort_timeout_s', WATCHDOG_TIMEOUT_S, 'watchdog: with no valid effort for this long '
+       '(wall time, s; at least 2 periods) the wall-time simulator integrates safe_effort '
+       'until an effort comes; in lockstep, which waits for each effort, it only reports the '
+       'stall', read_only=True, **POSITIVE, high=60.0),
+    _p('safe_effort', 'zero', 'effort integrated after effort_timeout_s: zero, or hold (the '
+       'last effort received, kept)', read_only=True, choices=SAFE_EFFORTS),
 )
 
 SCENARIO = (
@@ -261,8 +286,35 @@ SCENARIO = (
     _p('figure', '', "the paper's figure this scenario reproduces"),
 )
 
+# The recorder's defaults are those of adaptive_rbf_control.recording (test_faults.py checks
+# they agree); that module is not imported here, to keep this one light for every node.
+RECORDER = (
+    _p('output', '', 'the MCAP file to write (missing directories are created); empty: '
+       'recording_<date>-<time>.mcap in the working directory', read_only=True),
+    _p('topics', ['state', 'reference', 'effort', 'controller/internals', '/clock',
+                  '/parameter_events', '/diagnostics'],
+       "topics to record; relative names resolve in the recorder's namespace", read_only=True),
+    _p('chunk_size', 256 * 1024, 'close a chunk at this many bytes: the most message data a '
+       'SIGKILL can lose', read_only=True, low=1024, high=2 ** 30),
+    _p('chunk_duration_s', 0.5, 'close a chunk open this long (s): with the 0.1 s graph '
+       'polling, the longest span of messages a SIGKILL can lose', read_only=True, **POSITIVE,
+       high=3600.0),
+    _p('compression', 'auto', 'chunk compression: auto (zstd, else lz4, else none), zstd, lz4 '
+       'or none', read_only=True, choices=('auto', 'zstd', 'lz4', 'none')),
+    _p('fsync', True, 'fsync after every finished chunk (true) or only on close (false)',
+       read_only=True),
+    _p('overwrite', False, 'replace an existing output file', read_only=True),
+    _p('discovery_timeout_s', 5.0, "how long to wait for the topics' publishers and the nodes' "
+       'parameter services before reporting them missing (s)', read_only=True, **NON_NEGATIVE,
+       high=3600.0),
+    _p('qos_depth', 1000, 'keep-last depth of the subscriptions (messages buffered while the '
+       'recorder is busy)', read_only=True, low=1, high=1000000),
+    _p('record_parameters', True, "write every node's parameters as metadata records",
+       read_only=True),
+)
+
 TABLES = {'controller': CONTROLLER, 'reference': REFERENCE, 'simulator': SIMULATOR,
-          'scenario': SCENARIO}
+          'scenario': SCENARIO, 'recorder': RECORDER}
 
 
 def defaults(table: Sequence[ParameterSpec]) -> dict:
@@ -315,3 +367,19 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict:
         else:
             flat[name] = value
     return flat
+
+
+def markdown_table() -> str:
+    """Return every node's parameters as the Markdown table the README shows."""
+    lines = ['| node | parameter | type | default | allowed | read-only | what |',
+             '|---|---|---|---|---|---|---|']
+    for node, table in TABLES.items():
+        for spec in table:
+            lines.append('| %s | `%s` | %s | `%s` | %s | %s | %s |' % (
+                node, spec.name, spec.kind, spec.default, spec.allowed(),
+                'yes' if spec.read_only else '', spec.description.replace('|', '/')))
+    return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    print(markdown_table())

@@ -26,11 +26,14 @@ class RBFNetwork:
     Notes
     -----
     phi_i(x) = exp(-sum_k (x_k - c_ik)^2 / (2 sigma_ik^2)), with sigma_ik = sigma, sigma_i or
-    sigma_k. The squared distance is computed as |x|^2 - 2 c_i.x + |c_i|^2 with |c_i|^2
-    precomputed (for per-dimension widths in the coordinates x_k / sigma_k), one matrix-vector
-    product per call and no loop over neurons. Rounding can make that form slightly negative;
-    it is clipped at 0. The normalised form subtracts the largest exponent before exp, so it
-    stays defined (a partition of unity) far from every centre, where all phi_i underflow.
+    sigma_k. With a_i = -1 / (2 sigma_i^2) (per-dimension widths: a_i = -1/2 in the coordinates
+    x_k / sigma_k), the exponent is a_i (|x|^2 - 2 c_i.x + |c_i|^2), and it is computed as one
+    matrix-vector product of the precomputed rows (-2 a_i c_i, a_i, a_i |c_i|^2) with
+    (x, |x|^2, 1): one product, one clip and one exp per call (numpy's per-call overhead, about
+    1 us here, dominates for tens of neurons; benchmarks/core.py measures it), and no loop over
+    neurons. Rounding can make the exponent slightly positive (a negative squared distance); it
+    is clipped at 0. The normalised form subtracts the largest exponent before exp, so it stays
+    defined (a partition of unity) far from every centre, where all phi_i underflow.
 
     """
 
@@ -70,16 +73,27 @@ class RBFNetwork:
         self._widths = widths_array.copy()
         self._normalised = bool(normalised)
         if per == 'dimension':
-            self._scale = 1.0 / widths_array
-            self._scaled_centres = centres * self._scale
-            self._coefficient = np.full(n_neurons, -0.5)
+            # In the coordinates x_k / sigma_k the widths are 1: a_i = -1/2.
+            scale = 1.0 / widths_array
+            coefficient = np.full(n_neurons, -0.5)
         else:
-            self._scale = None
-            self._scaled_centres = centres.copy()
-            self._coefficient = -0.5 / widths_array ** 2
-        self._centre_norms = np.einsum('ij,ij->i', self._scaled_centres, self._scaled_centres)
-        self._x = np.empty(n_inputs)
+            scale = np.ones(n_inputs)
+            coefficient = -0.5 / widths_array ** 2
+        scaled_centres = centres * scale
+        centre_norms = np.einsum('ij,ij->i', scaled_centres, scaled_centres)
+        # Rows (-2 a_i c_i, a_i, a_i |c_i|^2) in the scaled coordinates, the scale folded into
+        # the first block so that x itself multiplies it.
+        self._rows = np.empty((n_neurons, n_inputs + 2))
+        self._rows[:, :n_inputs] = -2.0 * coefficient[:, np.newaxis] * scaled_centres * scale
+        self._rows[:, n_inputs] = coefficient
+        self._rows[:, n_inputs + 1] = coefficient * centre_norms
+        self._scale_list = scale.tolist()
+        # (x, |x / sigma|^2, 1), its head a view that receives x.
+        self._augmented = np.ones(n_inputs + 2)
+        self._head = self._augmented[:n_inputs]
         self._phi = np.empty(n_neurons)
+        self._zeros = np.zeros(n_neurons)  # the clip's bound: an array is quicker than 0.0
+        self._shape = (n_inputs,)
 
     @classmethod
     def random(cls, n_neurons: int, low: float | np.ndarray, high: float | np.ndarray,
@@ -190,38 +204,35 @@ class RBFNetwork:
 
         """
         x = np.asarray(x, dtype=float)
-        if x.ndim == 2 and x.shape[1] == self.n_inputs:
-            return self._basis_batch(x)
-        if x.shape != (self.n_inputs,):
+        if x.shape != self._shape:
+            if x.ndim == 2 and x.shape[1] == self.n_inputs:
+                return self._basis_batch(x)
             raise ValueError(f'x must have shape ({self.n_inputs},) or (B, {self.n_inputs}) '
                              f'(got {x.shape})')
         phi = self._phi if out is None else out
-        if self._scale is not None:
-            xs = np.multiply(x, self._scale, out=self._x)
-        else:
-            xs = x
-        np.dot(self._scaled_centres, xs, out=phi)
-        phi *= -2.0
-        phi += self._centre_norms
-        phi += np.dot(xs, xs)
-        np.maximum(phi, 0.0, out=phi)
-        phi *= self._coefficient
+        squared = 0.0
+        for value, scale in zip(x.tolist(), self._scale_list):
+            value *= scale
+            squared += value * value
+        self._head[...] = x
+        self._augmented[-2] = squared
+        np.dot(self._rows, self._augmented, out=phi)
+        np.minimum(phi, self._zeros, out=phi)
         if self._normalised:
-            phi -= phi.max()
+            # The reductions themselves: ndarray.max() and .sum() go through Python wrappers.
+            np.subtract(phi, np.maximum.reduce(phi), out=phi)
             np.exp(phi, out=phi)
-            phi /= phi.sum()
+            np.divide(phi, np.add.reduce(phi), out=phi)
         else:
             np.exp(phi, out=phi)
         return phi
 
     def _basis_batch(self, x: np.ndarray) -> np.ndarray:
-        xs = x * self._scale if self._scale is not None else x
-        exponent = xs @ self._scaled_centres.T
-        exponent *= -2.0
-        exponent += self._centre_norms
-        exponent += np.einsum('ij,ij->i', xs, xs)[:, np.newaxis]
-        np.maximum(exponent, 0.0, out=exponent)
-        exponent *= self._coefficient
+        augmented = np.ones((x.shape[0], self.n_inputs + 2))
+        augmented[:, :-2] = x
+        augmented[:, -2] = np.einsum('ij,ij->i', x * self._scale_list, x * self._scale_list)
+        exponent = augmented @ self._rows.T
+        np.minimum(exponent, 0.0, out=exponent)
         if self._normalised:
             exponent -= exponent.max(axis=1, keepdims=True)
             np.exp(exponent, out=exponent)

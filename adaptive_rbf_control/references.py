@@ -6,6 +6,7 @@ y_d^(order), the layout every controller's ``step`` takes. The laws need order n
 relative degree n) or 2 (MIMO).
 """
 
+import math
 from math import comb
 from typing import Sequence
 
@@ -124,18 +125,24 @@ class SineReference(Reference):
             raise ValueError(f'frequency_hz must be >= 0 (got {frequency_hz!r})')
         super().__init__(size, order)
         k = np.arange(self.order + 1)
-        self._omega = 2.0 * np.pi * p['frequency_hz']
-        self._scale = p['amplitude'][:, np.newaxis] * self._omega[:, np.newaxis] ** k
-        self._shift = p['phase'][:, np.newaxis] + k * (np.pi / 2.0)
-        self._offset = p['offset']
-        self._angle = np.empty((size, 1))
+        omega = 2.0 * np.pi * p['frequency_hz']
+        scale = p['amplitude'][:, np.newaxis] * omega[:, np.newaxis] ** k
+        shift = p['phase'][:, np.newaxis] + k * (np.pi / 2.0)
+        # Per output (omega, offset, ((shift_k, scale_k), ...)) as Python floats: for a few
+        # entries math.sin and one assignment cost less than five numpy calls.
+        self._terms = [(w, offset, tuple(zip(shifts, scales))) for w, offset, shifts, scales
+                       in zip(omega.tolist(), p['offset'].tolist(), shift.tolist(),
+                              scale.tolist())]
 
     def _fill(self, t: float, out: np.ndarray) -> None:
-        np.multiply(self._omega, t, out=self._angle[:, 0])
-        np.add(self._angle, self._shift, out=out)
-        np.sin(out, out=out)
-        out *= self._scale
-        out[:, 0] += self._offset
+        sin = math.sin
+        rows = []
+        for w, offset, columns in self._terms:
+            angle = w * t
+            row = [sin(angle + shift) * scale for shift, scale in columns]
+            row[0] += offset
+            rows.append(row)
+        out[...] = rows
 
 
 class ConstantReference(Reference):

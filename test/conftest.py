@@ -102,7 +102,8 @@ class NodeProcess:
 
 @pytest.fixture
 def node_processes(ros_env, tmp_path):
-    """Yield ``start(name, *args)``: run ``python *args`` as a process in the test's domain.
+    """
+    Yield ``start(name, *args)``: run ``python *args`` as a process in the test's domain.
 
     Processes still running at the end of the test get SIGINT, then SIGKILL after 10 s.
     """

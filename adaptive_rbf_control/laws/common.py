@@ -15,6 +15,8 @@ import numpy as np
 ROBUST_MODIFICATIONS = ('none', 'sigma', 'e_modification')
 #: Accepted values of the gains field ``sliding_switch`` (Theorem 2).
 SLIDING_SWITCHES = ('sign', 'saturation', 'tanh')
+# Arrays up to this size are checked entry by entry (quicker than a numpy reduction).
+_FEW = 8
 
 
 @dataclass
@@ -274,7 +276,7 @@ def leakage(kind: str, sigma: float, r_norm: float) -> float:
 
 
 def adaptation_step(weights: np.ndarray, basis: np.ndarray, signal: float | np.ndarray,
-                    gain: np.ndarray, leak: float, anchor: np.ndarray, dt: float,
+                    gain: float | np.ndarray, leak: float, anchor: np.ndarray, dt: float,
                     out: np.ndarray, scratch: np.ndarray) -> np.ndarray:
     """
     One forward Euler step of W' = -F (phi s^T + c (W - W0)), written into ``out``.
@@ -288,9 +290,10 @@ def adaptation_step(weights: np.ndarray, basis: np.ndarray, signal: float | np.n
     signal : float or numpy.ndarray
         The factor multiplying phi: r (Theorem 1, (12)), u1 r (Theorem 2, (25)) or r (n,)
         (Theorem 3, (41)).
-    gain : numpy.ndarray
-        Diagonal of the adaptation gain F (or G), shaped to broadcast against ``weights``:
-        (N,) for vector weights, (N, 1) for matrix weights.
+    gain : float or numpy.ndarray
+        The adaptation gain F (or G): a float when F = F I (see `uniform_gain`), else its
+        diagonal shaped to broadcast against ``weights``: (N,) for vector weights, (N, 1) for
+        matrix weights.
     leak : float
         Robust modification coefficient c (see `leakage`); 0 gives the paper's law.
     anchor : numpy.ndarray
@@ -319,10 +322,20 @@ def adaptation_step(weights: np.ndarray, basis: np.ndarray, signal: float | np.n
         np.subtract(weights, anchor, out=out)
         out *= leak
         out += scratch
+        out *= gain
+        out *= -dt
+    elif isinstance(gain, float):
+        # The paper's law with F = F I: one scaled copy of phi, then the sum (numpy's per-call
+        # overhead, not arithmetic, is what a 30-neuron step costs).
+        scale = signal * (-dt * gain)
+        if out.ndim == 1:
+            np.multiply(basis, scale, out=out)
+        else:
+            np.multiply.outer(basis, scale, out=out)
     else:
         np.multiply.outer(basis, signal, out=out)
-    out *= gain
-    out *= -dt
+        out *= gain
+        out *= -dt
     out += weights
     return out
 
@@ -331,10 +344,34 @@ def all_finite(array: np.ndarray) -> bool:
     """
     Return True iff every entry of ``array`` is finite.
 
-    A NaN or an infinite entry always makes the sum non-finite, so a finite sum settles it in
-    one reduction; only a sum that overflows needs the element-wise test.
+    A few entries are tested one by one as Python floats; for more, a NaN or an infinite
+    entry always makes the sum of squares non-finite, so a finite one settles it in one
+    product, and only one that overflows needs the element-wise test.
     """
-    return math.isfinite(array.sum()) or bool(np.isfinite(array).all())
+    flat = array if array.ndim == 1 else array.reshape(-1)
+    if flat.size <= _FEW:
+        return all(map(math.isfinite, flat.tolist()))
+    return math.isfinite(flat.dot(flat)) or bool(np.isfinite(flat).all())
+
+
+def finite_norm(array: np.ndarray) -> float:
+    """
+    Return the Euclidean (Frobenius) norm of ``array``, or NaN if an entry is not finite.
+
+    One product gives both the norm that the internals report and the finiteness test of a
+    weight update (see `all_finite`).
+    """
+    flat = array if array.ndim == 1 else array.reshape(-1)
+    squared = float(flat.dot(flat))
+    if not math.isfinite(squared) and not np.isfinite(flat).all():
+        return math.nan
+    return math.sqrt(squared)
+
+
+def uniform_gain(gain: np.ndarray) -> float | np.ndarray:
+    """Return a diagonal gain as a float when all its entries are equal, else unchanged."""
+    first = float(gain.reshape(-1)[0])
+    return first if bool((gain == first).all()) else gain
 
 
 def clip_effort(effort: np.ndarray, low: np.ndarray, high: np.ndarray,
@@ -398,6 +435,45 @@ def as_reference(value: object, n_outputs: int, min_columns: int) -> np.ndarray:
     if not all_finite(used):
         raise NonFiniteInput(f'reference has NaN or Inf entries: {used}')
     return used
+
+
+def state_values(name: str, value: object, size: int) -> tuple[np.ndarray, list[float]]:
+    """
+    Return a 1-D state as a float array of ``size`` and as Python floats, checked finite.
+
+    The floats serve the scalar arithmetic of the SISO laws, which costs less on Python floats
+    than one numpy call does for a few entries.
+
+    Raises
+    ------
+    ValueError
+        If the shape is wrong.
+    NonFiniteInput
+        If any entry is NaN or infinite.
+
+    """
+    array = np.asarray(value, dtype=float)
+    if array.shape != (size,):
+        raise ValueError(f'{name} must have shape {(size,)} (got {array.shape})')
+    values = array.tolist()
+    if not all(map(math.isfinite, values)):
+        raise NonFiniteInput(f'{name} has NaN or Inf entries: {array}')
+    return array, values
+
+
+def reference_row(value: object, min_columns: int) -> list[float]:
+    """
+    Return y_d^(0..min_columns-1) of a one-output reference as Python floats, checked finite.
+
+    Takes the shapes `as_reference` takes for one output, (1, k) or (k,) with k >= min_columns.
+    """
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 2 and array.shape[0] == 1 and array.shape[1] >= min_columns:
+        row = array[0, :min_columns].tolist()
+        if not all(map(math.isfinite, row)):
+            raise NonFiniteInput(f'reference has NaN or Inf entries: {array[:, :min_columns]}')
+        return row
+    return as_reference(array, 1, min_columns)[0].tolist()
 
 
 def checked_weights(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:

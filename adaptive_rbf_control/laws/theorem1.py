@@ -2,13 +2,14 @@
 
 from dataclasses import dataclass
 import math
+import operator
 from typing import Callable, Sequence
 
 from adaptive_rbf_control.filtered_error import check_hurwitz, FilteredError
 from adaptive_rbf_control.laws.common import (
-    adaptation_step, all_finite, as_reference, as_state, check_dt, checked_weights, clip_effort,
-    diagonal, effort_limits, error_names, leakage, limit_arrays, NonFiniteInput, norm,
-    positive_number, scalar_or_vector, StepResult, validate_robust)
+    adaptation_step, check_dt, checked_weights, diagonal, effort_limits, error_names,
+    finite_norm, leakage, limit_arrays, NonFiniteInput, positive_number, reference_row,
+    scalar_or_vector, state_values, StepResult, uniform_gain, validate_robust)
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
@@ -137,11 +138,19 @@ class Theorem1Controller:
             raise ValueError(f'the order cannot change via set_gains (controller built for '
                              f'n = {self._order}, gains have n = {gains.order}); build a new '
                              'controller')
-        gain = diagonal('adaptation_gain', gains.adaptation_gain, self._network.n_neurons)
+        gain = uniform_gain(diagonal('adaptation_gain', gains.adaptation_gain,
+                                     self._network.n_neurons))
         low, high = limit_arrays(gains.effort_min, gains.effort_max, 1)
         error = FilteredError(gains.lambdas)
+        # r of (2) and the lambda term of (3) are linear in e: their coefficients, read from
+        # FilteredError once, let step() evaluate both on Python floats (a numpy call costs
+        # more than the arithmetic of n entries).
+        unit = np.eye(self._order)
+        filter_row = tuple(error.filtered(row) for row in unit)
+        feedforward_row = tuple(error.feedforward(row) for row in unit)
         self._gains, self._gain, self._low, self._high, self._error = (
-            gains, gain, low, high, error)
+            gains, gain, float(low[0]), float(high[0]), error)
+        self._filter_row, self._feedforward_row = filter_row, feedforward_row
 
     @property
     def gains(self) -> Theorem1Gains:
@@ -214,37 +223,42 @@ class Theorem1Controller:
         """
         dt = check_dt(dt)
         n = self._order
-        x = as_state('state', state, (n,))
-        ref = as_reference(reference, 1, n + 1)[0]
-        e = self._error.errors(x, ref, out=self._e)
-        r = self._error.filtered(e)
+        x, values = state_values('state', state, n)
+        ref = reference_row(reference, n + 1)
+        e = [y - v for y, v in zip(ref, values)]
+        r = sum(map(operator.mul, self._filter_row, e))
         phi = self._network.basis(x, out=self._phi)
-        f_hat = float(np.dot(self._weights, phi))
+        f_hat = float(self._weights.dot(phi))
         g = _known_gain(self._input_gain(x))
-        u = (-f_hat + self._gains.kv * r + self._error.feedforward(e) + ref[n]) / g
+        u = (-f_hat + self._gains.kv * r + sum(map(operator.mul, self._feedforward_row, e))
+             + ref[n]) / g
         if not math.isfinite(u):
             raise NonFiniteInput(f'effort u = {u} is not finite (f_hat = {f_hat}, g = {g})')
         leak = leakage(self._gains.robust_modification, self._gains.sigma, abs(r))
         new = adaptation_step(self._weights, phi, r, self._gain, leak, self._initial, dt,
                               self._new_weights, self._scratch)
-        if not all_finite(new):
+        weight_norm = finite_norm(new)
+        if math.isnan(weight_norm):
             raise NonFiniteInput('the weight update is not finite; weights left unchanged')
         self._weights, self._new_weights = new, self._weights
-        clip_effort(u, self._low, self._high, self._effort)
-        internals = self._internals
-        internals[:n] = e
-        internals[n:] = (r, u, 0.0, f_hat, g, norm(self._weights), 0.0)
-        return StepResult(self._effort, internals)
+        self._effort[0] = min(max(u, self._low), self._high)
+        e += (r, u, 0.0, f_hat, g, weight_norm, 0.0)
+        self._internals[:] = e
+        return StepResult(self._effort, self._internals)
 
 
 def _known_gain(value: object) -> float:
-    try:
-        array = np.asarray(value, dtype=float)
-        if array.size != 1:
-            raise ValueError
-        g = float(array.reshape(-1)[0])
-    except (TypeError, ValueError):
-        raise ValueError(f'input_gain g(x) must return one number (got {value!r})') from None
+    if type(value) is float:
+        g = value  # the plants' input_gain: no conversion needed
+    else:
+        try:
+            array = np.asarray(value, dtype=float)
+            if array.size != 1:
+                raise ValueError
+            g = float(array.reshape(-1)[0])
+        except (TypeError, ValueError):
+            raise ValueError(f'input_gain g(x) must return one number (got {value!r})') \
+                from None
     if not math.isfinite(g) or g == 0.0:
         raise NonFiniteInput(f'input_gain g(x) = {g} must be finite and nonzero')
     return g

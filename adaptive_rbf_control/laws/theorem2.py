@@ -2,19 +2,22 @@
 
 from dataclasses import dataclass
 import math
+import operator
 from typing import Sequence
 
 from adaptive_rbf_control.filtered_error import check_hurwitz, FilteredError
 from adaptive_rbf_control.laws.common import (
-    adaptation_step, all_finite, as_reference, as_state, check_dt, checked_weights, choice,
-    clip_effort, diagonal, effort_limits, error_names, leakage, limit_arrays, NonFiniteInput,
-    norm, positive_number, scalar_or_vector, sliding_switch, StepResult, validate_robust,
+    adaptation_step, check_dt, checked_weights, choice, diagonal, effort_limits, error_names,
+    finite_norm, leakage, limit_arrays, NonFiniteInput, positive_number, reference_row,
+    scalar_or_vector, sliding_switch, state_values, StepResult, uniform_gain, validate_robust,
     validate_switch)
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
 #: Accepted values of ``Theorem2Gains.projection``.
 PROJECTIONS = ('discrete_safe', 'paper')
+# The reduction itself: ndarray.min() goes through a Python wrapper first.
+_smallest = np.minimum.reduce
 
 
 @dataclass(frozen=True)
@@ -208,14 +211,21 @@ class Theorem2Controller:
             raise ValueError(f'the order cannot change via set_gains (controller built for '
                              f'n = {self._order}, gains have n = {gains.order}); build a new '
                              'controller')
-        gain_f = diagonal('adaptation_gain_f', gains.adaptation_gain_f,
-                          self._network_f.n_neurons)
-        gain_g = diagonal('adaptation_gain_g', gains.adaptation_gain_g,
-                          self._network_g.n_neurons)
+        gain_f = uniform_gain(diagonal('adaptation_gain_f', gains.adaptation_gain_f,
+                                       self._network_f.n_neurons))
+        gain_g = uniform_gain(diagonal('adaptation_gain_g', gains.adaptation_gain_g,
+                                       self._network_g.n_neurons))
         low, high = limit_arrays(gains.effort_min, gains.effort_max, 1)
         error = FilteredError(gains.lambdas)
+        # r of (2) and the lambda term of (17) are linear in e: their coefficients, read from
+        # FilteredError once, let step() evaluate both on Python floats (a numpy call costs
+        # more than the arithmetic of n entries).
+        unit = np.eye(self._order)
+        filter_row = tuple(error.filtered(row) for row in unit)
+        feedforward_row = tuple(error.feedforward(row) for row in unit)
         self._gains, self._gain_f, self._gain_g, self._low, self._high, self._error = (
-            gains, gain_f, gain_g, low, high, error)
+            gains, gain_f, gain_g, float(low[0]), float(high[0]), error)
+        self._filter_row, self._feedforward_row = filter_row, feedforward_row
 
     @property
     def gains(self) -> Theorem2Gains:
@@ -333,27 +343,28 @@ class Theorem2Controller:
         """
         dt = check_dt(dt)
         n = self._order
-        x = as_state('state', state, (n,))
-        ref = as_reference(reference, 1, n + 1)[0]
+        x, values = state_values('state', state, n)
+        ref = reference_row(reference, n + 1)
         gains = self._gains
         g_lower = gains.g_lower
         safe = gains.projection == 'discrete_safe'
-        e = self._error.errors(x, ref, out=self._e)
-        r = self._error.filtered(e)
+        e = [y - v for y, v in zip(ref, values)]
+        r = sum(map(operator.mul, self._filter_row, e))
         phi = self._network_f.basis(x, out=self._phi)
         psi = self._network_g.basis(x, out=self._psi)
-        f_hat = float(np.dot(self._weights_f, phi))
+        f_hat = float(self._weights_f.dot(phi))
         # P is changed on a working copy and committed only once the whole step succeeded.
         p = self._work_g
         p[...] = self._weights_g
-        g_hat = float(np.dot(p, psi))
+        g_hat = float(p.dot(psi))
         active = False
         if safe and g_hat < g_lower:
             g_hat = self._raise_to_floor(p, psi, g_lower)
             active = True
         if g_hat == 0.0 or not math.isfinite(g_hat):
             raise NonFiniteInput(f'g^(x) = {g_hat}: u1 of (17) is undefined')
-        u1 = (-f_hat + gains.kv * r + self._error.feedforward(e) + ref[n]) / g_hat
+        u1 = (-f_hat + gains.kv * r + sum(map(operator.mul, self._feedforward_row, e))
+              + ref[n]) / g_hat
         u2 = abs(g_hat) / g_lower * abs(u1) * sliding_switch(r, gains.sliding_switch,
                                                              gains.boundary_layer)
         u = u1 + u2
@@ -365,23 +376,23 @@ class Theorem2Controller:
                                 dt, self._new_f, self._scratch_f)
         new_g = adaptation_step(p, psi, u1 * r, self._gain_g, leak, self._initial_g, dt,
                                 self._new_g, self._scratch_g)
-        if g_hat < g_lower and float(np.dot(new_g, psi)) < g_hat:
+        if g_hat < g_lower and float(new_g.dot(psi)) < g_hat:
             new_g[...] = p  # (26): P' = 0 while g^ < g_l and the update would lower g^
             active = True
-        if safe and self._network_g.normalised and float(new_g.min()) < g_lower:
+        if safe and self._network_g.normalised and float(_smallest(new_g)) < g_lower:
             # g^(x) is a convex combination of P here, so P >= g_l holds g^ >= g_l everywhere.
             np.maximum(new_g, g_lower, out=new_g)
             active = True
-        if safe and float(np.dot(new_g, psi)) < g_lower:
+        if safe and float(new_g.dot(psi)) < g_lower:
             self._raise_to_floor(new_g, psi, g_lower)
             active = True
-        if not (all_finite(new_f) and all_finite(new_g)):
+        norm_f = finite_norm(new_f)
+        norm_g = finite_norm(new_g)
+        if math.isnan(norm_f) or math.isnan(norm_g):
             raise NonFiniteInput('the weight update is not finite; weights left unchanged')
         self._weights_f, self._new_f = new_f, self._weights_f
         self._weights_g, self._new_g = new_g, self._weights_g
-        clip_effort(u, self._low, self._high, self._effort)
-        internals = self._internals
-        internals[:n] = e
-        internals[n:] = (r, u1, u2, f_hat, g_hat, norm(self._weights_f),
-                         norm(self._weights_g), float(active))
-        return StepResult(self._effort, internals)
+        self._effort[0] = min(max(u, self._low), self._high)
+        e += (r, u1, u2, f_hat, g_hat, norm_f, norm_g, float(active))
+        self._internals[:] = e
+        return StepResult(self._effort, self._internals)

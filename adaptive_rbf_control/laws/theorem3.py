@@ -7,8 +7,8 @@ from typing import Callable, Sequence
 from adaptive_rbf_control.filtered_error import MimoFilteredError
 from adaptive_rbf_control.laws.common import (
     adaptation_step, all_finite, as_reference, as_state, check_dt, checked_weights, clip_effort,
-    diagonal, effort_limits, leakage, limit_arrays, NonFiniteInput, norm, scalar_or_vector,
-    StepResult, validate_robust)
+    diagonal, effort_limits, finite_norm, leakage, limit_arrays, NonFiniteInput, norm,
+    scalar_or_vector, StepResult, uniform_gain, validate_robust)
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
@@ -146,8 +146,8 @@ class Theorem3Controller:
                                  f'n = {n} outputs; {reason}')
         kv = diagonal('kv', gains.kv, n)
         error = MimoFilteredError(diagonal('lambdas', gains.lambdas, n))
-        gain = diagonal('adaptation_gain', gains.adaptation_gain,
-                        self._network.n_neurons)[:, np.newaxis]
+        gain = uniform_gain(diagonal('adaptation_gain', gains.adaptation_gain,
+                                     self._network.n_neurons)[:, np.newaxis])
         low, high = limit_arrays(gains.effort_min, gains.effort_max, self._m)
         self._gains, self._kv, self._error, self._gain, self._low, self._high = (
             gains, kv, error, gain, low, high)
@@ -250,19 +250,22 @@ class Theorem3Controller:
         bracket -= f_hat
         bracket += self._error.feedforward(e_dot)
         bracket += ref[:, 2]
-        try:
-            solution = np.linalg.solve(g @ g.T, bracket)
-        except np.linalg.LinAlgError:
-            raise NonFiniteInput(f'g(z) g(z)^T is singular at z = {z}: g must have full row '
-                                 'rank for the right pseudo-inverse of (31)') from None
-        u = np.dot(g.T, solution, out=self._u)
+        if n == 2 and self._m == 2:
+            u = _right_inverse_2x2(g, bracket, z, self._u)
+        else:
+            try:
+                solution = np.linalg.solve(g @ g.T, bracket)
+            except np.linalg.LinAlgError:
+                raise NonFiniteInput(_singular(z)) from None
+            u = np.dot(g.T, solution, out=self._u)
         if not all_finite(u):
             raise NonFiniteInput(f'effort u = {u} is not finite')
-        leak = leakage(self._gains.robust_modification, self._gains.sigma,
-                       norm(r))
+        kind = self._gains.robust_modification
+        leak = 0.0 if kind == 'none' else leakage(kind, self._gains.sigma, norm(r))
         new = adaptation_step(self._weights, phi, r, self._gain, leak, self._initial, dt,
                               self._new_weights, self._scratch)
-        if not all_finite(new):
+        weight_norm = finite_norm(new)
+        if math.isnan(weight_norm):
             raise NonFiniteInput('the weight update is not finite; weights left unchanged')
         self._weights, self._new_weights = new, self._weights
         clip_effort(u, self._low, self._high, self._effort)
@@ -270,5 +273,34 @@ class Theorem3Controller:
         internals[:n] = e
         internals[n:2 * n] = r
         internals[2 * n:3 * n] = f_hat
-        internals[3 * n] = norm(self._weights)
+        internals[3 * n] = weight_norm
         return StepResult(self._effort, internals)
+
+
+def _singular(z: np.ndarray) -> str:
+    return (f'g(z) g(z)^T is singular at z = {z}: g must have full row rank for the right '
+            'pseudo-inverse of (31)')
+
+
+def _right_inverse_2x2(g: np.ndarray, bracket: np.ndarray, z: np.ndarray,
+                       out: np.ndarray) -> np.ndarray:
+    """
+    Return u = g^T (g g^T)^-1 bracket for a 2 x 2 g, on Python floats, into ``out``.
+
+    The same formula as the general path, with the 2 x 2 solve written out (Cramer's rule):
+    ``np.linalg.solve`` and the products around it cost about 15 us of call overhead for four
+    numbers. A zero determinant is the singular case that makes LAPACK fail.
+    """
+    (g11, g12), (g21, g22) = g.tolist()
+    b1, b2 = bracket.tolist()
+    a11 = g11 * g11 + g12 * g12
+    a12 = g11 * g21 + g12 * g22
+    a22 = g21 * g21 + g22 * g22
+    det = a11 * a22 - a12 * a12
+    if det == 0.0:
+        raise NonFiniteInput(_singular(z))
+    y1 = (a22 * b1 - a12 * b2) / det
+    y2 = (a11 * b2 - a12 * b1) / det
+    out[0] = g11 * y1 + g21 * y2
+    out[1] = g12 * y1 + g22 * y2
+    return out

@@ -1,0 +1,402 @@
+"""
+``python -m benchmarks.run``: measure the loop, print the table and write BENCHMARKS.md.
+
+::
+
+    python -m benchmarks.run [--quick] [--sections core,rates,...] [--write BENCHMARKS.md]
+
+Sections (all by default): ``core`` (tick cost of each law against the floor of its RBF
+networks), ``callback`` (the controller node's own ``compute_time`` per law, in a 1 kHz loop),
+``rates`` (achieved rate, period jitter, missed ticks and CPU of the loop at 250, 500 and
+1000 Hz, per executor, against a bare rclpy timer), ``latency`` (state to effort, trigger=timer
+and trigger=state, against a bare echo), ``lockstep`` (simulated steps per wall second over DDS
+and offline). ``--quick`` runs a shorter version (under two minutes). Every figure is a median
+over repeats, and every ratio is taken between runs made back to back in this run.
+
+The ROS sections start the package's nodes as processes on the current ``ROS_DOMAIN_ID``
+(loopback only: set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, as the Makefile does) and stop
+them before they return.
+"""
+
+import argparse
+import dataclasses
+from dataclasses import dataclass
+import datetime
+import math
+import os
+from pathlib import Path
+import platform
+import sys
+import tempfile
+from typing import Callable, Dict, List, Optional, Sequence
+
+from benchmarks import core
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SECTIONS = ('core', 'callback', 'rates', 'latency', 'lockstep')
+#: Scenario of the rate, latency and lockstep runs: Example 1 with Theorem 2.
+LOOP_SCENARIO = ROOT / 'config' / 'example1_f_g_unknown.yaml'
+US = 1e6
+
+# Targets of issue #5.
+CORE_RATIO_TARGET = 1.5          # Theorem 1 or 2 tick / floor
+CALLBACK_SHARE_TARGET = 5.0      # percent of a 1 kHz period inside the callback
+MISSED_PP_TARGET = 1.0           # missed ticks, percentage points above the floor
+JITTER_RATIO_TARGET = 1.5        # p99 jitter / floor's
+OFFLINE_TARGET = 50.0            # offline, multiple of real time at 1 kHz
+LOCKSTEP_TARGET = 2.0            # lockstep over DDS, multiple of real time at 1 kHz
+
+
+@dataclass
+class Settings:
+    """How long and how often each section runs."""
+
+    ticks: int
+    core_repeats: int
+    loop_repeats: int
+    window_s: float
+    warmup_s: float
+    rates: Sequence[float]
+    executors: Sequence[str]
+    latency_executors: Sequence[str]
+    callback_laws: Sequence[str]
+    lockstep_s: float
+    offline_s: float
+
+
+FULL = Settings(ticks=3000, core_repeats=7, loop_repeats=3, window_s=5.0, warmup_s=1.0,
+                rates=(250.0, 500.0, 1000.0), executors=('events', 'single'),
+                latency_executors=('events', 'single'), callback_laws=tuple(core.LAW_SCENARIOS),
+                lockstep_s=10.0, offline_s=10.0)
+QUICK = Settings(ticks=1000, core_repeats=3, loop_repeats=1, window_s=2.0, warmup_s=0.5,
+                 rates=(250.0, 500.0, 1000.0), executors=('events',),
+                 latency_executors=('events',), callback_laws=('theorem1',), lockstep_s=3.0,
+                 offline_s=2.0)
+
+
+def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
+    """Return a markdown table."""
+    lines = ['| ' + ' | '.join(headers) + ' |', '|' + '---|' * len(headers)]
+    lines += ['| ' + ' | '.join(str(cell) for cell in row) + ' |' for row in rows]
+    return '\n'.join(lines)
+
+
+def _us(seconds: float) -> str:
+    return 'n/a' if not math.isfinite(seconds) else '%.1f' % (seconds * US)
+
+
+def _x(ratio: float) -> str:
+    return 'n/a' if not math.isfinite(ratio) else '%.2fx' % ratio
+
+
+def _verdict(ok: bool) -> str:
+    return 'met' if ok else 'missed'
+
+
+def _median(values: Sequence[float]) -> float:
+    values = [v for v in values if math.isfinite(v)]
+    return float(np.median(values)) if values else math.nan
+
+
+def _percentile(values: np.ndarray, q: float) -> float:
+    return float(np.percentile(values, q)) if len(values) else math.nan
+
+
+@dataclass
+class Section:
+    """One section of the report: a title, what it measures, its table and its verdicts."""
+
+    title: str
+    text: str
+    table: str
+    verdicts: List[str]
+
+
+def bench_core(settings: Settings, directory: Path) -> Section:
+    """Measure the tick cost of each law (30 neurons) against the floor of its networks."""
+    del directory
+    results = core.measure(settings.ticks, settings.core_repeats)
+    rows, verdicts = [], []
+    for law, cost in results.items():
+        target = ''
+        if law in ('theorem1', 'theorem2'):
+            ok = cost.ratio <= CORE_RATIO_TARGET
+            target = '<= %.1fx: %s' % (CORE_RATIO_TARGET, _verdict(ok))
+            verdicts.append('core tick of %s within %.1fx of its floor: %s (%s)' % (
+                law, CORE_RATIO_TARGET, _verdict(ok), _x(cost.ratio)))
+        shape = '%d x %d' % (cost.networks, cost.neurons) if cost.networks else '-'
+        rows.append((law, cost.scenario, shape, _us(cost.tick_p50), _us(cost.tick_p99),
+                     _us(cost.floor_p50), _us(cost.floor_p99), _x(cost.ratio), target))
+    text = ('`controller.step` on the ticks of a real run of the scenario (replayed through a '
+            'fresh controller), %d ticks x %d repeats; the floor is, per RBF network of the '
+            'law, one `basis` + output `dot` + weight update `axpy` on the same states. '
+            'Times in us.' % (settings.ticks, settings.core_repeats))
+    return Section('Tick cost in the core', text, table(
+        ('law', 'scenario', 'networks x neurons', 'tick p50', 'tick p99', 'floor p50',
+         'floor p99', 'tick / floor', 'target'), rows), verdicts)
+
+
+def _log(text: str) -> None:
+    print('benchmarks.run:   %s' % text, file=sys.stderr, flush=True)
+
+
+def _loop(settings: Settings, directory: Path, config: Path, rate_hz: float, executor: str,
+          trigger: str):
+    from benchmarks import ros
+    run = ros.run_loop(config, rate_hz, executor, trigger, settings.window_s, settings.warmup_s,
+                       directory)
+    _log('%s %g Hz %s trigger=%s: %.1f Hz, p99 jitter %s us, missed %.2f %%, compute p50 %s '
+         'us, CPU %.0f %%, %d latencies' % (
+             config.name, rate_hz, executor, trigger, run.period['rate_hz'],
+             _us(run.period['jitter_p99']), run.period['missed_pct'], _us(run.compute_p50),
+             run.cpu_pct, len(run.latency)))
+    return run
+
+
+def _repeat_loop(settings: Settings, directory: Path, config: Path, rate_hz: float,
+                 executor: str, trigger: str) -> list:
+    return [_loop(settings, directory, config, rate_hz, executor, trigger)
+            for _ in range(settings.loop_repeats)]
+
+
+def bench_callback(settings: Settings, directory: Path) -> Section:
+    """Measure the node's ``compute_time`` (state in to effort published) per law at 1 kHz."""
+    period = 1e-3
+    rows, verdicts = [], []
+    for law in settings.callback_laws:
+        runs = _repeat_loop(settings, directory, core.CONFIG / core.LAW_SCENARIOS[law], 1000.0,
+                            'events', 'timer')
+        p50 = _median([run.compute_p50 for run in runs])
+        p99 = _median([run.compute_p99 for run in runs])
+        share = 100.0 * p50 / period
+        ok = share < CALLBACK_SHARE_TARGET
+        rows.append((law, core.LAW_SCENARIOS[law], _us(p50), _us(p99), '%.1f %%' % share,
+                     '%.1f %%' % (100.0 * p99 / period),
+                     '< %g %%: %s' % (CALLBACK_SHARE_TARGET, _verdict(ok))))
+        verdicts.append('%s inside the callback under %g %% of a 1 kHz period: %s (%.1f %%)'
+                        % (law, CALLBACK_SHARE_TARGET, _verdict(ok), share))
+    text = ("The controller node's own `compute_time` (its `controller/internals`): from the "
+            'start of the tick callback to after the effort is published, in a wall-time '
+            'loop at 1 kHz (simulator `lockstep:=false`, controller `trigger:=timer`, '
+            'EventsExecutor), %d x %g s. Times in us.' % (settings.loop_repeats,
+                                                          settings.window_s))
+    return Section('Tick cost inside the controller callback', text, table(
+        ('law', 'scenario', 'compute p50', 'compute p99', 'p50 / 1 ms', 'p99 / 1 ms',
+         'target'), rows), verdicts)
+
+
+def bench_rates(settings: Settings, directory: Path) -> Section:
+    """Measure rate, jitter, missed ticks and CPU of the loop against a bare rclpy timer."""
+    from benchmarks import ros
+    rows, verdicts = [], []
+    for rate in settings.rates:
+        for executor in settings.executors:
+            loops, floors, jitter_ratios, missed_differences = [], [], [], []
+            for _ in range(settings.loop_repeats):
+                loop = _loop(settings, directory, LOOP_SCENARIO, rate, executor, 'timer')
+                floor = ros.run_bare_timer(rate, executor, settings.window_s,
+                                           settings.warmup_s, directory)
+                _log('bare timer %g Hz %s: %.1f Hz, p99 jitter %s us, missed %.2f %%' % (
+                    rate, executor, floor['rate_hz'], _us(floor['jitter_p99']),
+                    floor['missed_pct']))
+                loops.append(loop)
+                floors.append(floor)
+                jitter_ratios.append(loop.period['jitter_p99'] / floor['jitter_p99'])
+                missed_differences.append(loop.period['missed_pct'] - floor['missed_pct'])
+            for name, stats, cpu in (
+                    ('loop', [run.period for run in loops], [run.cpu_pct for run in loops]),
+                    ('bare timer', floors, None)):
+                rows.append(('%g' % rate, executor, name,
+                             '%.1f' % _median([s['rate_hz'] for s in stats]),
+                             _us(_median([s['jitter_p50'] for s in stats])),
+                             _us(_median([s['jitter_p99'] for s in stats])),
+                             _us(_median([s['jitter_max'] for s in stats])),
+                             '%.2f' % _median([s['missed_pct'] for s in stats]),
+                             '%.0f' % _median(cpu) if cpu else '', '', ''))
+            jitter_ratio = _median(jitter_ratios)
+            missed_difference = _median(missed_differences)
+            rows[-2] = rows[-2][:-2] + (_x(jitter_ratio), '%+.2f' % missed_difference)
+            ok = jitter_ratio <= JITTER_RATIO_TARGET and missed_difference <= MISSED_PP_TARGET
+            verdicts.append('%g Hz, %s: p99 jitter %s of the bare timer (target <= %.1fx), '
+                            'missed %+.2f pp (target <= %g pp): %s' % (
+                                rate, executor, _x(jitter_ratio), JITTER_RATIO_TARGET,
+                                missed_difference, MISSED_PP_TARGET, _verdict(ok)))
+    text = ('Wall time: simulator `lockstep:=false` (wall timer), controller '
+            "`trigger:=timer`, reference timer, all at the rate, scenario %s; the controller's "
+            'tick intervals (`dt` of its internals) after %g s of warm-up, %d x %g s. The '
+            'floor: `benchmarks.bare timer`, one node with an empty timer callback, same '
+            'executor, spun the same way, back to back with the loop. Jitter = |interval - '
+            'period| in us; missed in percent of the periods; CPU of the controller process '
+            'in percent of one core (/proc/<pid>/stat).' % (
+                LOOP_SCENARIO.name, settings.warmup_s, settings.loop_repeats,
+                settings.window_s))
+    return Section('Rate, jitter, missed ticks and CPU', text, table(
+        ('rate Hz', 'executor', 'run', 'achieved Hz', 'jitter p50', 'jitter p99',
+         'jitter max', 'missed %', 'CPU %', 'p99 jitter / floor', 'missed - floor (pp)'),
+        rows), verdicts)
+
+
+def bench_latency(settings: Settings, directory: Path) -> Section:
+    """Measure the state-to-effort latency of each trigger against a bare echo's round trip."""
+    from benchmarks import ros
+    rows, verdicts = [], []
+    for executor in settings.latency_executors:
+        echoes = [ros.run_echo(1000.0, executor, settings.window_s, settings.warmup_s)
+                  for _ in range(settings.loop_repeats)]
+        echo_p50 = _median([_percentile(e, 50) for e in echoes])
+        echo_p99 = _median([_percentile(e, 99) for e in echoes])
+        rows.append((executor, 'bare echo (round trip)', _us(echo_p50), _us(echo_p99), '', '',
+                     ''))
+        for trigger in ('timer', 'state'):
+            runs = _repeat_loop(settings, directory, LOOP_SCENARIO, 1000.0, executor, trigger)
+            p50 = _median([_percentile(run.latency, 50) for run in runs])
+            p99 = _median([_percentile(run.latency, 99) for run in runs])
+            missed = _median([run.period['missed_pct'] for run in runs])
+            rows.append((executor, 'trigger=%s' % trigger, _us(p50), _us(p99),
+                         _x(p50 / echo_p50), _x(p99 / echo_p99), '%.2f' % missed))
+            verdicts.append('latency, %s, trigger=%s: p50 %s us (%s of the echo round trip), '
+                            'p99 %s us' % (executor, trigger, _us(p50), _x(p50 / echo_p50),
+                                           _us(p99)))
+    text = ('At 1 kHz in wall time (scenario %s): time from the probe receiving a `state` to '
+            "it receiving the first `effort` stamped with that state's stamp. The floor: a "
+            'state-sized JointState sent at 1 kHz from this process to `benchmarks.bare echo` '
+            'and back (two hops; the latency is one hop plus the controller). %d x %g s. '
+            'Times in us.' % (LOOP_SCENARIO.name, settings.loop_repeats, settings.window_s))
+    return Section('Latency from state to effort', text, table(
+        ('executor', 'run', 'p50', 'p99', 'p50 / echo p50', 'p99 / echo p99',
+         'missed %'), rows), verdicts)
+
+
+def bench_lockstep(settings: Settings, directory: Path) -> Section:
+    """Measure simulated steps per wall second of a whole scenario, over DDS and offline."""
+    from benchmarks import ros
+    rows, verdicts = [], []
+    offline = _median([ros.offline_steps_per_s(LOOP_SCENARIO, settings.offline_s)
+                       for _ in range(settings.loop_repeats)])
+    real_time = 1000.0
+    rows.append(('offline (run_offline)', '', '%.0f' % offline, _x(offline / real_time),
+                 '1.00x', '', ''))
+    for executor in settings.latency_executors:
+        summaries = [ros.run_lockstep(LOOP_SCENARIO, settings.lockstep_s, executor, directory)
+                     for _ in range(settings.loop_repeats)]
+        steps = _median([s['steps_per_s'] for s in summaries])
+        rows.append(('lockstep over DDS', executor, '%.0f' % steps, _x(steps / real_time),
+                     _x(steps / offline),
+                     _us(_median([s['compute_time_mean_s'] for s in summaries])),
+                     _us(_median([s['compute_time_p99_s'] for s in summaries]))))
+        verdicts.append('lockstep over DDS (%s) >= %gx real time: %s (%s)' % (
+            executor, LOCKSTEP_TARGET, _verdict(steps / real_time >= LOCKSTEP_TARGET),
+            _x(steps / real_time)))
+    verdicts.insert(0, 'offline >= %gx real time: %s (%s)' % (
+        OFFLINE_TARGET, _verdict(offline / real_time >= OFFLINE_TARGET),
+        _x(offline / real_time)))
+    text = ('Scenario %s at 1 kHz: `python -m adaptive_rbf_control.scenario %s --duration %g` '
+            '(simulator `lockstep:=true`, controller `trigger:=state`, all nodes on sim time; '
+            'steps/s from its summary) and `adaptive_rbf_control.offline.run_offline` for '
+            '%g simulated s; %d repeats. Compute times (node callback, lockstep) in us.' % (
+                LOOP_SCENARIO.name, LOOP_SCENARIO.relative_to(ROOT), settings.lockstep_s,
+                settings.offline_s, settings.loop_repeats))
+    return Section('Lockstep and offline speed', text, table(
+        ('run', 'executor', 'steps/s', 'x real time', 'x offline', 'compute mean',
+         'compute p99'), rows), verdicts)
+
+
+RUNNERS: Dict[str, Callable[[Settings, Path], Section]] = {
+    'core': bench_core, 'callback': bench_callback, 'rates': bench_rates,
+    'latency': bench_latency, 'lockstep': bench_lockstep}
+
+
+def machine() -> List[str]:
+    """Return lines describing the machine, the software and the load."""
+    model = 'unknown CPU'
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        load = Path('/proc/loadavg').read_text().split()[:3]
+    except OSError:
+        load = ['?'] * 3
+    versions = ['Python %s' % platform.python_version(), 'numpy %s' % np.__version__]
+    try:
+        from importlib.metadata import version
+        versions.append('rclpy %s' % version('ros-jazzy-rclpy'))
+    except Exception:  # noqa: B902 - the version is only informative
+        pass
+    return ['%s, %d cores (%s), %s' % (platform.node(), os.cpu_count() or 0, model,
+                                       platform.platform()),
+            ', '.join(versions) + ', RMW %s, ROS_DOMAIN_ID %s' % (
+                os.environ.get('RMW_IMPLEMENTATION', '?'),
+                os.environ.get('ROS_DOMAIN_ID', '0')),
+            'load average at the start: %s' % ' '.join(load)]
+
+
+def render(sections: Sequence[Section], command: str, machine_lines: Sequence[str],
+           started: str, elapsed_s: float) -> str:
+    """Return BENCHMARKS.md: machine, command, verdicts, then one table per section."""
+    lines = ['# Benchmarks', '',
+             'Generated by `%s` on %s (%.0f s). Regenerate with `make bench` (or '
+             '`make bench QUICK=1`); numbers from another run or machine are not comparable '
+             'one by one, ratios are.' % (command, started, elapsed_s), '',
+             '## Machine', '']
+    lines += ['- %s' % line for line in machine_lines]
+    lines += ['', '## Targets', '']
+    lines += ['- %s' % verdict for section in sections for verdict in section.verdicts]
+    for section in sections:
+        lines += ['', '## %s' % section.title, '', section.text, '', section.table]
+    return '\n'.join(lines) + '\n'
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser."""
+    parser = argparse.ArgumentParser(prog='benchmarks.run', description=__doc__.split('\n')[1])
+    parser.add_argument('--quick', action='store_true', help='a shorter run (< 2 minutes)')
+    parser.add_argument('--sections', default=','.join(SECTIONS),
+                        help='comma-separated sections to run (default: all of %s)'
+                        % ', '.join(SECTIONS))
+    parser.add_argument('--ticks', type=int, default=None, help='core: ticks per repeat')
+    parser.add_argument('--repeats', type=int, default=None, help='repeats of every run')
+    parser.add_argument('--write', type=Path, default=None, metavar='FILE',
+                        help='also write the report (markdown) to FILE')
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Run the benchmarks of the command line; return the exit status."""
+    args = build_parser().parse_args(argv)
+    chosen = [name.strip() for name in args.sections.split(',') if name.strip()]
+    unknown = sorted(set(chosen) - set(SECTIONS))
+    if unknown:
+        print('benchmarks.run: unknown sections %s; known: %s' % (
+            ', '.join(unknown), ', '.join(SECTIONS)), file=sys.stderr)
+        return 2
+    settings = QUICK if args.quick else FULL
+    if args.ticks is not None:
+        settings = dataclasses.replace(settings, ticks=args.ticks)
+    if args.repeats is not None:
+        settings = dataclasses.replace(settings, core_repeats=args.repeats,
+                                       loop_repeats=args.repeats)
+    command = 'python -m benchmarks.run ' + ' '.join(sys.argv[1:] if argv is None else argv)
+    started = datetime.datetime.now().strftime('%Y-%m-%d %H:%M')
+    machine_lines = machine()
+    clock = datetime.datetime.now()
+    sections = []
+    with tempfile.TemporaryDirectory(prefix='arc_bench_') as directory:
+        for name in SECTIONS:
+            if name in chosen:
+                print('benchmarks.run: %s ...' % name, file=sys.stderr, flush=True)
+                sections.append(RUNNERS[name](settings, Path(directory)))
+    elapsed = (datetime.datetime.now() - clock).total_seconds()
+    report = render(sections, command.strip(), machine_lines, started, elapsed)
+    print(report, end='')
+    if args.write is not None:
+        args.write.write_text(report)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
