@@ -35,10 +35,12 @@ import sys
 import time
 from typing import Dict, List, Optional, Tuple
 
+from adaptive_rbf_control import parameters
+from adaptive_rbf_control.config import check_parameter_files, ConfigError
+from adaptive_rbf_control.nodes import common
 from adaptive_rbf_control.recording import (
-    DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE, MIN_CHUNK_SIZE, PARAMETERS_METADATA_NAME,
-    parameters_record, QosProfile, RecordingError, RecordingWriter)
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+    PARAMETERS_METADATA_NAME, parameters_record, QosProfile, RecordingError, RecordingWriter)
+from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -46,8 +48,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-DEFAULT_TOPICS = ['state', 'reference', 'effort', 'controller/internals', '/clock',
-                  '/parameter_events', '/diagnostics']
+DEFAULT_TOPICS = parameters.defaults(parameters.RECORDER)['topics']
 GRAPH_PERIOD_S = 0.1
 # After a stop signal, keep taking what DDS has already delivered for this long.
 DRAIN_S = 0.25
@@ -169,58 +170,28 @@ class Recorder(Node):
     ------
     RecordingError
         At construction, when the output cannot be created.
+    ConfigError
+        At construction, for a parameter of the wrong type, out of range or unknown, as
+        ``<file>: <key>: <reason>``.
 
     """
 
     def __init__(self, **kwargs) -> None:
         super().__init__('recorder', **kwargs)
-        read_only = {'read_only': True}
-        self.declare_parameter('output', '', ParameterDescriptor(
-            description='the MCAP file to write (missing directories are created); empty: '
-            'recording_<date>-<time>.mcap in the working directory', **read_only))
-        self.declare_parameter('topics', list(DEFAULT_TOPICS), ParameterDescriptor(
-            description="topics to record; relative names resolve in the recorder's "
-            'namespace', **read_only))
-        self.declare_parameter('chunk_size', DEFAULT_CHUNK_SIZE, ParameterDescriptor(
-            description='close a chunk at this many bytes (>= %d): the most message data a '
-            'SIGKILL can lose' % MIN_CHUNK_SIZE, **read_only))
-        self.declare_parameter('chunk_duration_s', DEFAULT_CHUNK_DURATION_S, ParameterDescriptor(
-            description='close a chunk open this long (s, > 0): with %.1f s of graph polling, '
-            'the longest span of messages a SIGKILL can lose' % GRAPH_PERIOD_S, **read_only))
-        self.declare_parameter('compression', 'auto', ParameterDescriptor(
-            description='chunk compression: auto (zstd, else lz4, else none), zstd, lz4 or '
-            'none', **read_only))
-        self.declare_parameter('fsync', True, ParameterDescriptor(
-            description='fsync after every finished chunk (true) or only on close (false)',
-            **read_only))
-        self.declare_parameter('overwrite', False, ParameterDescriptor(
-            description='replace an existing output file', **read_only))
-        self.declare_parameter('discovery_timeout_s', 5.0, ParameterDescriptor(
-            description="how long to wait for the topics' publishers and the nodes' "
-            'parameter services before reporting them missing (s)', **read_only))
-        self.declare_parameter('qos_depth', 1000, ParameterDescriptor(
-            description='keep-last depth of the subscriptions (messages buffered while the '
-            'recorder is busy)', **read_only))
-        self.declare_parameter('record_parameters', True, ParameterDescriptor(
-            description="write every node's parameters as metadata records", **read_only))
-
-        output = self.get_parameter('output').value or datetime.now().strftime(
-            'recording_%Y%m%d-%H%M%S.mcap')
-        self._wanted = [self.resolve_topic_name(name)
-                        for name in self.get_parameter('topics').value]
-        self._discovery_timeout = float(self.get_parameter('discovery_timeout_s').value)
-        self._qos_depth = int(self.get_parameter('qos_depth').value)
-        self._record_parameters = bool(self.get_parameter('record_parameters').value)
-        if self._qos_depth < 1:
-            raise ValueError('qos_depth must be an integer >= 1 (got %d)' % self._qos_depth)
+        # Declared from the table, as the other nodes are: a wrong type, a value out of range
+        # or an unknown key in a parameters file stops the recorder with one line.
+        values, _ = common.declare_table(self, parameters.RECORDER)
+        output = values['output'] or datetime.now().strftime('recording_%Y%m%d-%H%M%S.mcap')
+        self._wanted = [self.resolve_topic_name(name) for name in values['topics']]
+        self._discovery_timeout = values['discovery_timeout_s']
+        self._qos_depth = values['qos_depth']
+        self._record_parameters = values['record_parameters']
         self.failure: Optional[RecordingError] = None
         self.stop_requested = False
         self._writer = RecordingWriter(
-            output, chunk_size=int(self.get_parameter('chunk_size').value),
-            chunk_duration_s=float(self.get_parameter('chunk_duration_s').value),
-            compression=str(self.get_parameter('compression').value),
-            fsync=bool(self.get_parameter('fsync').value),
-            overwrite=bool(self.get_parameter('overwrite').value))
+            output, chunk_size=values['chunk_size'], chunk_duration_s=values['chunk_duration_s'],
+            compression=values['compression'], fsync=values['fsync'],
+            overwrite=values['overwrite'])
         self._recorded: Dict[str, object] = {}
         self._snapshots: Dict[str, _ParameterSnapshot] = {}
         self._started = time.monotonic()
@@ -354,6 +325,11 @@ class Recorder(Node):
 
 def main(args=None) -> int:
     """Run the recorder until SIGINT or SIGTERM; return the exit status."""
+    try:
+        check_parameter_files(sys.argv if args is None else args)
+    except ConfigError as error:
+        print('recorder: %s' % error, file=sys.stderr)
+        return 1
     rclpy.init(args=args)
     recorder = None
     status = 0

@@ -1,0 +1,410 @@
+"""
+Helpers shared by the nodes: parameters, QoS, stamps, message buffers, executor and main.
+
+Every node declares its parameters from a table of :mod:`adaptive_rbf_control.parameters`
+(:func:`declare_table`), so ``ros2 param describe`` shows the same description, range and
+read-only flag that the offline runner checks, and a bad value in a parameters file stops the
+node with one line naming the file, the key and what is allowed (:func:`run`).
+
+Notes
+-----
+Shutdown. The nodes install their own SIGINT/SIGTERM handlers instead of rclpy's, because
+rclpy's handler shuts the context down before any Python code runs, and a controller must still
+publish its final safe effort. A signal only sets a flag; the spin loop (``spin_once`` with a
+timeout, see :func:`make_executor`) sees it within :data:`SPIN_TIMEOUT_S`, then the node's
+``finish`` runs, the node is destroyed and the context shut down: exit status 0, no traceback.
+That is the Jazzy pattern of ros2/examples (``except (KeyboardInterrupt,
+ExternalShutdownException)``, ``destroy_node``, ``try_shutdown``) with the signal turned into
+a flag.
+
+Executor. rclpy's ``EventsExecutor`` runs the lockstep loop about three times faster than the
+``SingleThreadedExecutor`` here, but in the rclpy 7.1.6 wheels its ``spin()`` and
+``spin_until_future_complete()`` were seen to run no callbacks at all, so the nodes spin it with
+``spin_once(timeout_sec=...)`` only, which works.
+
+"""
+
+import array
+import os
+import signal
+import struct
+import sys
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+from adaptive_rbf_control.config import ConfigError, read_sections
+from adaptive_rbf_control.parameters import ParameterSpec
+from builtin_interfaces.msg import Time
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.context import Context
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+import yaml
+
+NS_PER_S = 1_000_000_000
+
+#: Publishers of the loop (state, effort, reference, internals): reliable and volatile, so
+#: ``ros2 topic echo`` and ``ros2 bag record`` subscribe with their defaults. A keep-last
+#: writer overwrites what a slow reliable reader (a recorder) has not taken yet, so the queue
+#: is 100 deep (at 1 kHz, 0.1 s of a reader's stall); the loop's own readers keep only the
+#: latest message, so the depth adds no latency.
+PUBLISHER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
+#: Subscriptions of the loop: the latest message wins (an old state is worth nothing).
+LATEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+#: /clock publisher: reliable keep-last 10, the default QoS; rclpy's time source subscribes
+#: best effort, which a reliable publisher serves too.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+#: How long one ``spin_once`` may wait: the latency of a stop signal.
+SPIN_TIMEOUT_S = 0.1
+#: The environment variable that selects the executor (for comparisons).
+EXECUTOR_VARIABLE = 'ADAPTIVE_RBF_EXECUTOR'
+
+# Parameters rclpy declares itself, allowed in a parameters file beside a node's own.
+_RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
+def steady_clock() -> Clock:
+    """Return a monotonic clock for timers that must run in wall time even with sim time."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def to_ns(stamp: Time) -> int:
+    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+class SerializedMessage:
+    """
+    A message kept in its serialized (CDR) form: stamp and float64[] fields written in place.
+
+    Publishing bytes skips rclpy's conversion of the message object, about 4 us against 14 us
+    for a JointState of 14 names here; the names and the array sizes are fixed at
+    construction, the stamp and the values change.
+
+    Parameters
+    ----------
+    message : ROS message
+        The message, with every field set (array fields at their final size).
+    arrays : sequence of (object, str)
+        The float64[] fields to write later, as (the message or a sub-message, field name).
+    stamp : builtin_interfaces/Time, optional
+        The stamp to write later (a sub-message of ``message``).
+
+    Attributes
+    ----------
+    views : list of numpy.ndarray
+        Writable float64 views of ``arrays`` in the serialized bytes, in order.
+    offsets : list of int
+        Where each of ``arrays`` starts in ``buffer`` (for ``struct.pack_into``).
+    buffer : bytearray
+        The serialized message.
+
+    Notes
+    -----
+    The fields are found by serializing the message once with distinct marker values in them
+    (checked to occur exactly once) and restoring it; CDR stores them as plain little-endian
+    doubles and int32/uint32, so writing the bytes there is writing the fields.
+
+    """
+
+    def __init__(self, message, arrays: Sequence[Tuple[object, str]],
+                 stamp: Optional[Time] = None) -> None:
+        markers = []
+        saved = []
+        for index, (owner, field) in enumerate(arrays):
+            values = getattr(owner, field)
+            saved.append(list(values))
+            marked = [_marker(index, i) for i in range(len(values))]
+            setattr(owner, field, array.array('d', marked))
+            markers.append((len(marked), struct.pack('<%dd' % len(marked), *marked)))
+        if stamp is not None:
+            saved_stamp = (stamp.sec, stamp.nanosec)
+            stamp.sec, stamp.nanosec = _STAMP_MARKER
+        self.buffer = bytearray(serialize_message(message))
+        if self.buffer[:2] != b'\x00\x01':
+            raise ValueError('expected little-endian CDR (got encapsulation %r)'
+                             % bytes(self.buffer[:4]))
+        self.offsets = [self._find(pattern) if size else 0 for size, pattern in markers]
+        self.views = [np.frombuffer(self.buffer, dtype='<f8', count=size, offset=offset)
+                      if size else np.empty(0)
+                      for (size, _), offset in zip(markers, self.offsets)]
+        self._stamp_offset = None
+        if stamp is not None:
+            self._stamp_offset = self._find(struct.pack('<iI', *_STAMP_MARKER))
+            stamp.sec, stamp.nanosec = saved_stamp
+            self.set_stamp(0)
+        for (owner, field), values in zip(arrays, saved):
+            setattr(owner, field, array.array('d', values))
+        for view, values in zip(self.views, saved):
+            view[:] = values
+
+    def _find(self, pattern: bytes) -> int:
+        offset = self.buffer.find(pattern)
+        if not pattern or offset < 0 or self.buffer.find(pattern, offset + 1) >= 0:
+            raise ValueError('cannot locate a field in the serialized message')
+        return offset
+
+    def set_stamp(self, t_ns: int) -> None:
+        """Write integer nanoseconds into the stamp."""
+        struct.pack_into('<iI', self.buffer, self._stamp_offset, *divmod(t_ns, NS_PER_S))
+
+    def copy_stamp(self, stamp: Time) -> None:
+        """Write a ``builtin_interfaces/Time`` into the stamp."""
+        struct.pack_into('<iI', self.buffer, self._stamp_offset, stamp.sec, stamp.nanosec)
+
+    def publish(self, publisher) -> None:
+        """Publish the message's current bytes."""
+        publisher.publish(bytes(self.buffer))
+
+
+_STAMP_MARKER = (0x7A5B3C1D, 0x2E4F6A7B)
+
+
+def _marker(index: int, position: int) -> float:
+    """Return a double unlikely to occur in a message, distinct for each (field, element)."""
+    return 7.123456789012345e-211 * (1.0 + (64 * index + position) / 4096.0)
+
+
+def joint_state_serialized(names: Sequence[str], position: int = 0, velocity: int = 0,
+                           effort: int = 0) -> SerializedMessage:
+    """
+    Return a serialized ``JointState`` with writable views of position, velocity and effort.
+
+    The views are ``views[0]``, ``views[1]``, ``views[2]`` (empty when the length is 0).
+    """
+    message = JointState(name=list(names), position=[0.0] * position,
+                         velocity=[0.0] * velocity, effort=[0.0] * effort)
+    return SerializedMessage(message, [(message, 'position'), (message, 'velocity'),
+                                       (message, 'effort')], message.header.stamp)
+
+
+def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """
+    Return the ``ParameterDescriptor`` of a parameter table entry.
+
+    The description, the read-only flag and, in words, what is allowed; a numeric range when
+    the table gives both bounds of a scalar (ROS ranges are inclusive: an exclusive lower bound
+    is checked by the node's own callback).
+    """
+    result = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
+                                 additional_constraints=spec.allowed())
+    if spec.low is not None and spec.high is not None:
+        if spec.kind == 'double':
+            result.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.low), to_value=float(spec.high), step=0.0)]
+        elif spec.kind == 'int':
+            result.integer_range = [IntegerRange(
+                from_value=int(spec.low), to_value=int(spec.high), step=1)]
+    return result
+
+
+def _file_section(node: Node, sections: Mapping[str, dict]) -> dict:
+    """Return the parameters a parameters file gives this node (its own section and ``/**``)."""
+    name = node.get_name()
+    full = node.get_fully_qualified_name()
+    merged: dict = {}
+    for key in ('/**', name, full, full.lstrip('/')):
+        merged.update(sections.get(key, {}))
+    return merged
+
+
+class ParameterSources:
+    """
+    Where a node's parameter values come from, to name the file (or the command line) in errors.
+
+    Parameters
+    ----------
+    node : Node
+        The node (its name selects the file sections).
+    argv : sequence of str, optional
+        The command line (default ``sys.argv``); as in ROS, the last ``--params-file`` or
+        ``-p name:=value`` that sets a key wins.
+
+    """
+
+    def __init__(self, node: Node, argv: Optional[Sequence[str]]) -> None:
+        tokens = list(sys.argv if argv is None else argv)
+        self.files: Dict[str, dict] = {}
+        self._last: Dict[str, Tuple[str, object]] = {}
+        for token, following in zip(tokens, tokens[1:]):
+            if token == '--params-file':
+                try:
+                    given = _file_section(node, read_sections(following))
+                except ConfigError:
+                    given = {}  # rclpy read it; a form the scenario reader refuses names nothing
+                self.files[following] = given
+                for key, value in given.items():
+                    self._last[key] = (following, value)
+            elif token in ('-p', '--param') and ':=' in following:
+                key, _, text = following.partition(':=')
+                try:
+                    value = yaml.safe_load(text)
+                except yaml.YAMLError:
+                    value = text
+                self._last[key] = ('command line', value)
+
+    def where(self, key: str) -> str:
+        """Return the file (or ``command line``) that sets ``key``."""
+        return self._last.get(key, ('command line', None))[0]
+
+    def value(self, key: str) -> object:
+        """Return the value given to ``key``."""
+        return self._last.get(key, (None, '<unknown>'))[1]
+
+    @property
+    def label(self) -> str:
+        """Return the parameters files, for an error that no single key caused."""
+        return ', '.join(self.files) or 'command line'
+
+
+def _reason(spec: ParameterSpec, value: object) -> str:
+    """Say what is wrong with ``value`` for ``spec`` and what is allowed, without the name."""
+    hint = ''
+    if spec.kind.startswith('double') and not isinstance(value, bool) and (
+            isinstance(value, int) or (isinstance(value, (list, tuple)) and value
+                                       and all(isinstance(v, int) for v in value))):
+        hint = ': integers are not doubles in ROS, write e.g. 20.0 for 20'
+    return 'must be %s (got %r%s)' % (spec.allowed(), value, hint)
+
+
+def declare_table(node: Node, table: Sequence[ParameterSpec],
+                  argv: Optional[Sequence[str]] = None) -> Tuple[dict, ParameterSources]:
+    """
+    Declare every parameter of ``table`` on ``node`` and return the values and a locator.
+
+    Parameters
+    ----------
+    node : Node
+        The node.
+    table : sequence of ParameterSpec
+        Its parameter table.
+    argv : sequence of str, optional
+        The command line (default ``sys.argv``), to name the parameters file in errors.
+
+    Returns
+    -------
+    values : dict
+        ``{name: value}``, checked by the table (lists for arrays).
+    sources : ParameterSources
+        Where the values came from (``sources.where(key)``, ``sources.label``), for errors.
+
+    Raises
+    ------
+    ConfigError
+        ``<file>: <key>: <reason>`` for a value of the wrong type or out of range, or a key the
+        node does not have.
+
+    """
+    sources = ParameterSources(node, argv)
+    specs = {spec.name: spec for spec in table}
+    for path, given in sources.files.items():
+        unknown = sorted(set(given) - set(specs) - set(_RCLPY_PARAMETERS))
+        unknown = [k for k in unknown if not k.startswith('qos_overrides.')]
+        if unknown:
+            raise ConfigError('%s: %s: unknown parameter of %s; known: %s' % (
+                path, ', '.join(unknown), node.get_name(), ', '.join(sorted(specs))))
+    for spec in table:
+        try:
+            node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        except ParameterException:
+            raise ConfigError('%s: %s: %s' % (sources.where(spec.name), spec.name,
+                                              _reason(spec, sources.value(spec.name)))) from None
+    values = {}
+    for spec in table:
+        value = node.get_parameter(spec.name).value
+        try:
+            values[spec.name] = spec.check(list(value) if isinstance(value, array.array)
+                                           else value)
+        except ValueError:
+            raise ConfigError('%s: %s: %s' % (sources.where(spec.name), spec.name,
+                                              _reason(spec, value))) from None
+    return values, sources
+
+
+def make_executor(context: Optional[Context] = None):
+    """
+    Return the executor the nodes spin: the EventsExecutor where available.
+
+    ``ADAPTIVE_RBF_EXECUTOR=single`` in the environment selects the SingleThreadedExecutor.
+    """
+    if os.environ.get(EXECUTOR_VARIABLE, 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+class _StopRequest:
+    """SIGINT and SIGTERM handlers that only record the request."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        del signum, frame
+        self.requested = True
+
+
+def run(node_factory: Callable[[], Node], name: str,
+        args: Optional[List[str]] = None) -> int:
+    """
+    Run one node until SIGINT or SIGTERM and return the exit status.
+
+    Parameters
+    ----------
+    node_factory : callable
+        Builds the node (called after ``rclpy.init``). A ``ConfigError`` or ``ValueError``
+        from it is printed as ``<name>: <message>`` and gives status 1, without a traceback.
+    name : str
+        The executable's name, put in front of an error.
+    args : list of str, optional
+        Command line for ``rclpy.init`` (default ``sys.argv``).
+
+    Notes
+    -----
+    A node may define ``finish()``; it is called after the last callback, while the node can
+    still publish (the controller's final safe effort).
+
+    """
+    stop = _StopRequest()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        try:
+            node = node_factory()
+        except ValueError as error:
+            print('%s: %s' % (name, error), file=sys.stderr)
+            return 1
+        executor = make_executor()
+        executor.add_node(node)
+        while not stop.requested and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            finish = getattr(node, 'finish', None)
+            if finish is not None and rclpy.ok():
+                finish()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,419 @@
+"""
+The ``controller`` node: one law of Kar and Behera (2009), or a baseline, as a ROS 2 loop.
+
+Run it on a scenario file, or with no arguments for Example 1 with Theorem 2::
+
+    ros2 run adaptive_rbf_control controller --ros-args --params-file config/<scenario>.yaml
+
+Topics (relative names, so a namespace or a remap moves the whole loop):
+
+- subscribes ``state`` (sensor_msgs/JointState, the plant's joints) and ``reference``
+  (trajectory_msgs/JointTrajectory, one point: y_d and its derivatives);
+- publishes ``effort`` (sensor_msgs/JointState: name = the plant's inputs, effort = u, stamped
+  with the stamp of the state it was computed from), ``controller/internals``
+  (sensor_msgs/JointState: name = the law's internals (e, r, u1, u2, f_hat, g_hat, weight
+  norms, ...) then ``dt``, ``compute_time``, ``missed_ticks``, ``late_ticks``; position = their
+  values) every tick, and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz;
+- service ``~/reset_adaptation`` (std_srvs/Trigger): the initial weights, at the next tick.
+
+Every gain is a parameter named after the paper's symbol (``kv``, ``lambda``, ``F``, ``G``,
+``g_l``, ...; see :mod:`adaptive_rbf_control.parameters`), and can be changed while the loop
+runs (``ros2 param set /controller kv 30.0``). Structural parameters are read-only.
+
+Notes
+-----
+Trigger. ``trigger: state`` computes once per state stamp. With ``use_sim_time`` it waits
+until the state and a reference stamped at or after it are both in (whichever arrives second
+triggers): with a lockstep simulator, that is one tick per simulated period, exactly, and the
+loop gives the offline runner's numbers (the same calls on the same doubles: the state through
+``plant.from_joint_state``, dt from :func:`factory.tick_dt` of the state stamps, t = stamp in
+seconds). In wall time it computes at once, with the latest reference. A repeated state stamp
+(the simulator waiting for an effort) re-sends the effort computed for it.
+
+``trigger: timer`` computes on a fixed-rate timer of the node's clock (a monotonic clock in
+wall time, or ``/clock``) from the latest state and reference, dt measured between ticks.
+
+When the reference's stamp differs from the state's (wall time), the reference is moved to
+the state's instant with its own derivatives (a Taylor step), so e is the error at one instant.
+
+Ticks. A tick whose measured interval is about k periods (rounded) counts k - 1 missed ticks;
+one that comes more than half a period late (interval > 1.5 periods) is a late tick (the same
+rule as :func:`adaptive_rbf_control.metrics.missed_ticks`).
+
+Gains. A parameter change is checked in the on-set callback by building the gains of the
+candidate values (:func:`factory.controller_gains`) and installing them in a spare controller
+built like the live one, which runs every check of ``set_gains``; a rejection answers with the
+reason (what is wrong and what is allowed) and changes nothing. Accepted gains are swapped into
+the live controller at the start of the next tick, all together. The LQR's gain is designed
+once, at start, so its parameters are all fixed while it runs.
+
+A state or reference that the law refuses (NaN/Inf: ``NonFiniteInput``) or that does not fit
+the plant is counted (``rejected_ticks`` in the diagnostics) and answered with the safe effort,
+0 clipped into the effort limits; the weights stay as they were. The same safe effort is
+published when the node stops.
+
+"""
+
+import array
+import math
+import struct
+import sys
+import time
+from typing import List, Optional
+
+from adaptive_rbf_control import factory, parameters
+from adaptive_rbf_control.config import ConfigError
+from adaptive_rbf_control.nodes import common
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+#: Appended to the law's internal names in ``controller/internals``.
+LOOP_INTERNALS = ('dt', 'compute_time', 'missed_ticks', 'late_ticks')
+DIAGNOSTICS_PERIOD_S = 1.0
+# How long the final safe effort may take to be acknowledged before the node goes.
+FINAL_EFFORT_ACK_S = 0.5
+
+
+def _plain(value):
+    """Return a parameter value with arrays as lists (rclpy gives array.array for doubles)."""
+    return list(value) if isinstance(value, array.array) else value
+
+
+def safe_effort(values: dict, n_inputs: int) -> np.ndarray:
+    """Return the effort published when no law output is available: 0 within the limits."""
+    low = np.broadcast_to(np.asarray(values['effort_min'], dtype=float), (n_inputs,))
+    high = np.broadcast_to(np.asarray(values['effort_max'], dtype=float), (n_inputs,))
+    return np.clip(np.zeros(n_inputs), low, high)
+
+
+class ControllerNode(Node):
+    """
+    Run one controller of :mod:`adaptive_rbf_control.factory` on the ``state`` topic.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line (default ``sys.argv``), to name the parameters file in errors.
+
+    Raises
+    ------
+    ConfigError
+        A parameter of the wrong type, out of range, or a set of values the law refuses,
+        as ``<file>: <key>: <reason>``.
+
+    """
+
+    def __init__(self, argv: Optional[List[str]] = None) -> None:
+        super().__init__('controller')
+        self._specs = {spec.name: spec for spec in parameters.CONTROLLER}
+        values, sources = common.declare_table(self, parameters.CONTROLLER, argv)
+        try:
+            plant = factory.make_plant(values['plant'])
+            controller = factory.make_controller(values, plant)
+            # A second controller built the same way: candidate gains are installed in it to
+            # run every check of set_gains without touching the live one.
+            spare = None if values['law'] == 'lqr' else factory.make_controller(values, plant)
+        except ValueError as error:
+            raise ConfigError('%s: %s' % (sources.label, error)) from None
+        self._values = values
+        self._plant = plant
+        self._controller = controller
+        self._spare = spare
+        self._controller_input = factory.controller_input(values, plant)
+        self._period_ns = factory.period_ns(values['rate_hz'])
+        self._trigger = values['trigger']
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._n_outputs = plant.n_outputs
+        self._safe = safe_effort(values, plant.n_inputs)
+
+        names = tuple(controller.internal_names)
+        self._n_internals = len(names)
+        # Kept serialized: each tick writes the stamp and the values into the bytes.
+        self._effort_out = common.joint_state_serialized(plant.input_names,
+                                                         effort=plant.n_inputs)
+        self._effort = self._effort_out.views[2]
+        self._internals_out = common.joint_state_serialized(
+            names + LOOP_INTERNALS, position=len(names) + len(LOOP_INTERNALS))
+        self._internals = self._internals_out.views[0]
+        # Where dt, compute_time, missed_ticks and late_ticks sit in the serialized bytes.
+        self._loop_offset = self._internals_out.offsets[0] + 8 * len(names)
+        self._references = {}  # order -> preallocated (m, order + 1) reference array
+
+        self._state_msg: Optional[JointState] = None
+        self._state_ns = -1
+        self._reference_msg: Optional[JointTrajectory] = None
+        self._reference_ns = -1
+        self._computed_ns: Optional[int] = None
+        self._previous_ns: Optional[int] = None
+        self._first_tick_ns: Optional[int] = None
+        self._pending_gains = None
+        self._pending_reset = False
+        self._ticks = 0
+        self._missed = 0
+        self._late = 0
+        self._rejected = 0
+        self._compute_sum = 0.0
+        self._compute_max = 0.0
+        self._last_report = (time.monotonic(), 0, 0, 0)
+
+        self._effort_pub = self.create_publisher(JointState, 'effort', common.PUBLISHER_QOS)
+        self._internals_pub = self.create_publisher(JointState, 'controller/internals',
+                                                    common.PUBLISHER_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(JointState, 'state', self._on_state, common.LATEST_QOS)
+        self.create_subscription(JointTrajectory, 'reference', self._on_reference,
+                                 common.LATEST_QOS)
+        self.create_service(Trigger, '~/reset_adaptation', self._on_reset)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        if self._trigger == 'timer':
+            # In wall time a monotonic timer and clock: an NTP step cannot move the ticks.
+            self.create_timer(self._period_ns / common.NS_PER_S, self._on_timer,
+                              clock=None if self._sim_time else common.steady_clock())
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+                          clock=common.steady_clock())
+
+    # ------------------------------------------------------------------ hot path
+    def _on_state(self, msg: JointState) -> None:
+        self._state_msg = msg
+        stamp = msg.header.stamp
+        self._state_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+        if self._trigger != 'state':
+            return
+        if self._state_ns == self._computed_ns:
+            # The simulator is still waiting for this stamp's effort: send it again.
+            self._effort_out.publish(self._effort_pub)
+        elif self._reference_ns >= self._state_ns or (
+                not self._sim_time and self._reference_msg is not None):
+            self._compute_on_state(time.perf_counter_ns())
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        self._reference_msg = msg
+        stamp = msg.header.stamp
+        self._reference_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+        if (self._trigger == 'state' and self._state_msg is not None
+                and self._state_ns != self._computed_ns
+                and self._reference_ns >= self._state_ns):
+            self._compute_on_state(time.perf_counter_ns())
+
+    def _compute_on_state(self, started_ns: int) -> None:
+        t_ns = self._state_ns
+        previous = self._computed_ns
+        self._count(t_ns, previous)
+        self._compute(factory.seconds(t_ns), factory.tick_dt(t_ns, previous, self._period_ns),
+                      t_ns - self._reference_ns, started_ns)
+        self._computed_ns = t_ns
+
+    def _on_timer(self) -> None:
+        """Tick on the timer: the latest state and reference, t counted from the first tick."""
+        started_ns = time.perf_counter_ns()
+        if self._state_msg is None or self._reference_msg is None:
+            return
+        if self._sim_time:
+            now_ns = self.get_clock().now().nanoseconds
+        else:
+            now_ns = time.monotonic_ns()
+        if self._first_tick_ns is None:
+            self._first_tick_ns = now_ns
+        previous = self._previous_ns
+        self._count(now_ns, previous)
+        self._previous_ns = now_ns
+        self._compute(factory.seconds(now_ns - self._first_tick_ns),
+                      factory.tick_dt(now_ns, previous, self._period_ns),
+                      self._state_ns - self._reference_ns, started_ns)
+
+    def _count(self, t_ns: int, previous: Optional[int]) -> None:
+        """Count the tick, and the missed and late ones, from its interval."""
+        self._ticks += 1
+        if previous is None:
+            return
+        interval = t_ns - previous
+        periods = round(interval / self._period_ns)
+        if periods > 1:
+            self._missed += periods - 1
+        if 2 * interval > 3 * self._period_ns:
+            self._late += 1
+
+    def _compute(self, t: float, dt: float, shift_ns: int, started_ns: int) -> None:
+        """
+        Run one step of the law and publish the effort and the internals.
+
+        ``shift_ns`` is the state's stamp minus the reference's: the reference is moved to
+        the instant of the state (see :meth:`_reference_array`).
+        """
+        if self._pending_gains is not None:
+            self._controller.set_gains(self._pending_gains)
+            self._safe = safe_effort(self._values, self._plant.n_inputs)
+            self._pending_gains = None
+        if self._pending_reset:
+            self._controller.reset()
+            self._pending_reset = False
+        state = self._state_msg
+        n = self._n_internals
+        try:
+            measured = self._plant.from_joint_state(state.position, state.velocity)
+            reference = self._reference_array(self._reference_msg, shift_ns)
+            result = self._controller.step(t, dt, self._controller_input(measured), reference)
+            self._effort[:] = result.effort
+            self._internals[:n] = result.internals
+        except ValueError as error:  # NonFiniteInput, or a message that does not fit
+            self._reject(error)
+        self._effort_out.copy_stamp(state.header.stamp)
+        self._effort_out.publish(self._effort_pub)
+        compute_s = (time.perf_counter_ns() - started_ns) / common.NS_PER_S
+        struct.pack_into('<4d', self._internals_out.buffer, self._loop_offset, dt, compute_s,
+                         self._missed, self._late)
+        self._internals_out.copy_stamp(state.header.stamp)
+        self._internals_out.publish(self._internals_pub)
+        self._compute_sum += compute_s
+        if compute_s > self._compute_max:
+            self._compute_max = compute_s
+
+    def _reference_array(self, msg: JointTrajectory, shift_ns: int) -> np.ndarray:
+        """
+        Return the reference at the state's instant as (m, order + 1): y_d, y_d', ...
+
+        The message gives y_d^(0..order) at its stamp; when the state's stamp differs by
+        ``shift_ns`` (wall time: the reference and the simulator run on their own timers), each
+        derivative is moved to the state's instant with the Taylor series of the ones above it,
+        y_d^(k)(t + s) = sum_j y_d^(k+j)(t) s^j / j!, so e is the error at the state's instant
+        rather than the timers' phase difference times y_d'. Equal stamps (lockstep) leave the
+        values as they are.
+        """
+        point = msg.points[0]
+        fields = (point.positions, point.velocities, point.accelerations, point.effort)
+        order = 0
+        while order < 3 and len(fields[order + 1]) == self._n_outputs:
+            order += 1
+        reference = self._references.get(order)
+        if reference is None:
+            reference = self._references[order] = np.empty((self._n_outputs, order + 1))
+            self._check_reference(msg)
+        if not shift_ns:
+            for k in range(order + 1):
+                reference[:, k] = fields[k]
+            return reference
+        # A few outputs and derivatives: plain floats are quicker than numpy calls here.
+        shift = shift_ns / common.NS_PER_S
+        for k in range(order + 1):
+            moved = list(fields[k])
+            term = 1.0
+            for j in range(1, order - k + 1):
+                term *= shift / j
+                higher = fields[k + j]
+                for i in range(self._n_outputs):
+                    moved[i] += term * higher[i]
+            reference[:, k] = moved
+        return reference
+
+    def _check_reference(self, msg: JointTrajectory) -> None:
+        if list(msg.joint_names) != list(self._plant.output_names):
+            self.get_logger().warning('reference joint_names %s are not the outputs %s of %s' % (
+                list(msg.joint_names), list(self._plant.output_names), self._plant.name))
+
+    def _reject(self, error: ValueError) -> None:
+        self._rejected += 1
+        self._effort[:] = self._safe
+        self._internals[:self._n_internals] = math.nan
+        self.get_logger().error('tick refused, safe effort sent: %s' % error,
+                                throttle_duration_sec=1.0)
+
+    # ------------------------------------------------------------------ parameters, services
+    def _on_set_parameters(self, changes: List[Parameter]) -> SetParametersResult:
+        candidate = dict(self._values)
+        mine = [p for p in changes if p.name in self._specs]
+        if not mine:
+            return SetParametersResult(successful=True)
+        try:
+            for change in mine:
+                candidate[change.name] = self._specs[change.name].check(_plain(change.value))
+            if self._spare is None:
+                raise ValueError('law lqr designs its gain once, at start, from lqr_q, lqr_r '
+                                 'and lqr_set_point; %s cannot change while it runs (restart '
+                                 'the controller with new values)'
+                                 % ', '.join(p.name for p in mine))
+            gains = factory.controller_gains(candidate, self._plant)
+            self._spare.set_gains(gains)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self._values = candidate
+        self._pending_gains = gains
+        return SetParametersResult(successful=True)
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        del request
+        self._pending_reset = True
+        response.success = True
+        response.message = 'the initial weights are restored at the next tick'
+        return response
+
+    # ------------------------------------------------------------------ diagnostics, stop
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        then, ticks, missed, rejected = self._last_report
+        elapsed = max(now - then, 1e-9)
+        new_ticks = self._ticks - ticks
+        status = DiagnosticStatus(name='%s: control loop' % self.get_name(),
+                                  hardware_id=self._plant.name)
+        status.level = DiagnosticStatus.OK
+        status.message = 'running'
+        if self._state_msg is None or self._reference_msg is None:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'waiting for %s' % ' and '.join(
+                name for name, msg in (('state', self._state_msg),
+                                       ('reference', self._reference_msg)) if msg is None)
+        elif self._rejected > rejected:
+            status.level = DiagnosticStatus.ERROR
+            status.message = '%d ticks refused (non-finite or malformed input)' % (
+                self._rejected - rejected)
+        elif self._missed > missed:
+            status.level = DiagnosticStatus.WARN
+            status.message = '%d ticks missed' % (self._missed - missed)
+        age = math.inf
+        if self._state_msg is not None:
+            age = (self.get_clock().now().nanoseconds - self._state_ns) / common.NS_PER_S
+        entries = [
+            ('law', self._values['law']), ('plant', self._plant.name),
+            ('trigger', self._trigger), ('time', 'sim' if self._sim_time else 'wall'),
+            ('rate_hz', '%.1f' % (new_ticks / elapsed)),
+            ('nominal_rate_hz', '%g' % self._values['rate_hz']),
+            ('ticks', str(self._ticks)), ('missed_ticks', str(self._missed)),
+            ('late_ticks', str(self._late)), ('rejected_ticks', str(self._rejected)),
+            ('state_age_s', '%.6f' % age),
+            ('compute_time_mean_s', '%.3e' % (self._compute_sum / new_ticks if new_ticks
+                                              else 0.0)),
+            ('compute_time_max_s', '%.3e' % self._compute_max),
+        ]
+        entries += [(name, str(self._values[name])) for name, spec in self._specs.items()
+                    if not spec.read_only]
+        status.values = [KeyValue(key=key, value=value) for key, value in entries]
+        message = DiagnosticArray(status=[status])
+        message.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(message)
+        self._last_report = (now, self._ticks, self._missed, self._rejected)
+        self._compute_sum = 0.0
+        self._compute_max = 0.0
+
+    def finish(self) -> None:
+        """Publish the safe effort (0 within the limits) once more before the node goes."""
+        self._effort[:] = self._safe
+        if self._state_msg is not None:
+            self._effort_out.copy_stamp(self._state_msg.header.stamp)
+        self._effort_out.publish(self._effort_pub)
+        self._effort_pub.wait_for_all_acked(Duration(seconds=FINAL_EFFORT_ACK_S))
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the controller node until SIGINT or SIGTERM; return the exit status."""
+    return common.run(lambda: ControllerNode(args), 'controller', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,283 @@
+"""
+The simulator nodes ``siso_sim``, ``mems_sim`` and ``two_link_sim``: one plant each.
+
+Run one on a scenario file, or with no arguments (the plant's default start)::
+
+    ros2 run adaptive_rbf_control siso_sim --ros-args --params-file config/<scenario>.yaml
+
+Topics (relative names): publishes ``state`` (sensor_msgs/JointState: name = the plant's
+joints, position and velocity from ``plant.to_joint_state``, effort = the effort being applied,
+stamped with the simulation time of the sample) and, in lockstep, ``/clock``
+(rosgraph_msgs/Clock); subscribes ``effort`` (sensor_msgs/JointState, effort = u).
+
+Notes
+-----
+Lockstep (``lockstep: true``, the default). The simulator owns simulated time: at step k it
+publishes ``/clock`` t_k = k * period (integer nanoseconds) and the state stamped t_k, then
+waits for the effort stamped t_k; on it, it integrates one period with that effort held
+(:class:`plant_sims.integrator.Simulator`, RK4 substeps, disturbances) and moves on. Nothing is
+assumed about how long anyone takes: the run is deterministic and as fast as the loop goes.
+Step 0 is published once the state has ``start_subscribers`` subscribers (or after
+:data:`START_WAIT_S`), and the
+pending step is published again every :data:`REPUBLISH_S` of wall time until its effort
+arrives, so a controller or reference that joins late starts the loop.
+
+Wall time (``lockstep: false``). A wall-clock timer at ``rate_hz`` integrates each period with
+the effort held (zero-order hold) and publishes the state stamped with the node's clock at the
+instant the state is of (t_k, not the moment it is sent). Simulated time starts at the first
+tick after the first effort (the plant rests at its initial state until control starts) and
+then follows the wall clock; periods the timer missed are integrated at the next tick, up to
+:data:`MAX_CATCH_UP` of them: a longer stall (an overloaded machine) makes the plant fall
+behind real time rather than run open loop through it.
+
+The period [t_k, t_k+1] is integrated with the effort computed from the state of t_k, as in a
+sampled-data loop whose computation fits in a period: at the tick of t_k+1 the simulator
+waits for that effort if it is not there yet, and integrates as soon as it comes; if it has
+not come by the next tick, the period is integrated with the latest effort there is (a period
+of delay, counted in ``late_efforts``, logged when the node stops). Without the wait a round
+trip through DDS of most of a period (Python nodes on a loaded machine) would delay the effort
+by a whole period about every other tick, which alone triples Example 1's RMS error.
+
+A plant that leaves its valid region (:class:`plant_sims.base.PlantOutOfRange`) stops the
+simulation with one error message; the node stays up until it is stopped.
+
+"""
+
+import sys
+import time
+from typing import List, Optional
+
+from adaptive_rbf_control import factory, parameters
+from adaptive_rbf_control.config import ConfigError
+from adaptive_rbf_control.nodes import common
+import numpy as np
+from plant_sims.base import PlantOutOfRange
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+#: Simulator executables and their plants.
+SIMULATORS = {'siso_sim': 'benchmark', 'mems_sim': 'mems', 'two_link_sim': 'two_link'}
+#: Lockstep: longest wait for a subscriber of ``state`` before step 0 is published anyway.
+START_WAIT_S = 5.0
+#: Lockstep: the pending step is published again after this much wall time without effort.
+REPUBLISH_S = 0.5
+#: Wall time: most periods integrated in one go to catch up with the clock.
+MAX_CATCH_UP = 5
+_WATCH_PERIOD_S = 0.05
+
+
+class SimulatorNode(Node):
+    """
+    Simulate one plant of :mod:`plant_sims` for the loop, in lockstep or wall time.
+
+    Parameters
+    ----------
+    node_name : str
+        ``siso_sim``, ``mems_sim`` or ``two_link_sim`` (its section of a scenario file).
+    plant_name : str
+        The plant (:func:`plant_sims.make_plant`).
+    argv : list of str, optional
+        The command line (default ``sys.argv``), to name the parameters file in errors.
+
+    Raises
+    ------
+    ConfigError
+        A parameter of the wrong type, out of range, or an initial state or disturbance the
+        plant refuses, as ``<file>: <key>: <reason>``.
+
+    """
+
+    def __init__(self, node_name: str, plant_name: str,
+                 argv: Optional[List[str]] = None) -> None:
+        super().__init__(node_name)
+        values, sources = common.declare_table(self, parameters.SIMULATOR, argv)
+        try:
+            plant = factory.make_plant(plant_name)
+            self._simulator = factory.make_simulator(values, plant)
+        except ValueError as error:
+            raise ConfigError('%s: %s' % (sources.label, error)) from None
+        self._plant = plant
+        self._lockstep = values['lockstep']
+        self._start_subscribers = values['start_subscribers']
+        self._period_ns = self._simulator.period_ns
+        n_joints = len(plant.joint_names)
+        # Kept serialized: each step writes the stamp and the values into the bytes.
+        self._state_out = common.joint_state_serialized(
+            plant.joint_names, position=n_joints, velocity=n_joints, effort=plant.n_inputs)
+        self._position, self._velocity, self._applied = self._state_out.views
+        clock = Clock()
+        self._clock_out = common.SerializedMessage(clock, [], clock.clock)
+        self._latest = np.zeros(plant.n_inputs)
+        self._latest_ns = -1  # stamp of the state the latest effort was computed from
+        self._published_ns = -2  # stamp of the latest state published
+        self._waiting = False
+        self._late_efforts = 0
+        self._periods = 0
+        self._have_effort = False
+        self._failed = False
+        self._started = False
+        self._start_ns: Optional[int] = None
+        self._created = time.monotonic()
+        self._published = self._created
+
+        self._state_pub = self.create_publisher(JointState, 'state', common.PUBLISHER_QOS)
+        self.create_subscription(JointState, 'effort', self._on_effort, common.LATEST_QOS)
+        steady = common.steady_clock()
+        if self._lockstep:
+            self._clock_pub = self.create_publisher(Clock, '/clock', common.CLOCK_QOS)
+            self.create_timer(_WATCH_PERIOD_S, self._watch, clock=steady)
+        else:
+            self.create_timer(self._period_ns / common.NS_PER_S, self._on_wall_tick,
+                              clock=steady)
+
+    def _publish_step(self) -> None:
+        """Publish /clock and the state of the current step, both stamped t_k."""
+        t_ns = self._simulator.t_ns
+        self._clock_out.set_stamp(t_ns)
+        self._clock_out.publish(self._clock_pub)
+        self._publish_state(t_ns)
+
+    def _publish_state(self, stamp_ns: int) -> None:
+        position, velocity = self._simulator.joint_state()
+        self._position[:] = position
+        self._velocity[:] = velocity
+        self._state_out.set_stamp(stamp_ns)
+        self._state_out.publish(self._state_pub)
+        self._published = time.monotonic()
+
+    def _effort_of(self, msg: JointState) -> Optional[np.ndarray]:
+        """Return the message's effort, or None (and say why) if it does not fit the plant."""
+        effort = np.frombuffer(msg.effort, dtype=np.float64) if msg.effort else np.empty(0)
+        if effort.size != self._plant.n_inputs or not np.all(np.isfinite(effort)):
+            self.get_logger().error(
+                'effort ignored: it must be %d finite numbers %s (got %s)' % (
+                    self._plant.n_inputs, list(self._plant.input_names), list(msg.effort)),
+                throttle_duration_sec=1.0)
+            return None
+        return effort
+
+    def _advance(self, effort: np.ndarray) -> bool:
+        """Integrate one period; on leaving the valid region, stop the simulation."""
+        try:
+            self._simulator.advance(effort)
+        except PlantOutOfRange as error:
+            self._failed = True
+            self.get_logger().error('simulation stopped: %s' % error)
+            return False
+        return True
+
+    def _on_effort(self, msg: JointState) -> None:
+        if self._failed:
+            return
+        if self._lockstep:
+            stamp = msg.header.stamp
+            if stamp.sec * common.NS_PER_S + stamp.nanosec != self._simulator.t_ns:
+                return  # an effort for an earlier step, sent again
+            effort = self._effort_of(msg)
+            if effort is None or not self._advance(effort):
+                return
+            self._applied[:] = effort
+            self._publish_step()
+            return
+        effort = self._effort_of(msg)
+        if effort is None:
+            return
+        self._latest[:] = effort
+        stamp = msg.header.stamp
+        self._latest_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+        self._have_effort = True
+        if self._waiting and self._latest_ns == self._published_ns:
+            self._waiting = False
+            self._step_wall()
+
+    def _watch(self) -> None:
+        """Lockstep: publish step 0 once someone listens; re-send a step nobody answered."""
+        if self._failed:
+            return
+        now = time.monotonic()
+        if not self._started:
+            if (self._state_pub.get_subscription_count() >= self._start_subscribers
+                    or now - self._created > START_WAIT_S):
+                self._started = True
+                self._publish_step()
+        elif now - self._published > REPUBLISH_S:
+            self._publish_step()
+
+    def _on_wall_tick(self) -> None:
+        if self._failed or not self._have_effort:
+            self._publish_state(self.get_clock().now().nanoseconds)  # at rest, t = 0
+            return
+        if self._start_ns is None:
+            # t = 0 half a period before this tick: a later tick's jitter (under half a
+            # period) then never changes which period is due.
+            self._start_ns = time.monotonic_ns() - self._period_ns // 2
+        elif self._waiting:
+            self._waiting = False  # the deadline: go on with the latest effort
+            self._late_efforts += 1
+        elif self._latest_ns != self._published_ns:
+            self._waiting = True  # the effort of the latest state is still on its way
+            return
+        self._step_wall()
+
+    def _step_wall(self) -> None:
+        """Integrate the periods due by the wall clock and publish the state."""
+        now_ns = time.monotonic_ns()
+        stamp_ns = self.get_clock().now().nanoseconds
+        due = (now_ns - self._start_ns) // self._period_ns
+        behind = due - self._simulator.step_index
+        if behind > MAX_CATCH_UP:
+            self._start_ns += (behind - MAX_CATCH_UP) * self._period_ns
+            behind = MAX_CATCH_UP
+        for _ in range(behind):
+            if not self._advance(self._latest):
+                return
+        self._periods += max(behind, 0)
+        self._applied[:] = self._latest
+        # Stamp the instant the state is of (t_k), not the moment it is sent.
+        stamp_ns -= now_ns - (self._start_ns + self._simulator.t_ns)
+        self._publish_state(stamp_ns)
+        self._published_ns = stamp_ns
+
+    def finish(self) -> None:
+        """Say how many wall-time periods missed the effort of their own state."""
+        if not self._lockstep and self._periods:
+            self.get_logger().info('%d of %d periods integrated with the effort of their own '
+                                   'state; %d late_efforts' % (
+                                       self._periods - self._late_efforts, self._periods,
+                                       self._late_efforts))
+
+
+def _main(node_name: str, args: Optional[List[str]]) -> int:
+    plant = SIMULATORS[node_name]
+    return common.run(lambda: SimulatorNode(node_name, plant, args), node_name, args)
+
+
+def siso_main(args: Optional[List[str]] = None) -> int:
+    """Run ``siso_sim`` (Example 1's benchmark plant (43)); return the exit status."""
+    return _main('siso_sim', args)
+
+
+def mems_main(args: Optional[List[str]] = None) -> int:
+    """Run ``mems_sim`` (Example 2's MEMS actuator (44)-(45)); return the exit status."""
+    return _main('mems_sim', args)
+
+
+def two_link_main(args: Optional[List[str]] = None) -> int:
+    """Run ``two_link_sim`` (Example 3's two-link arm (49)-(50)); return the exit status."""
+    return _main('two_link_sim', args)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the simulator named by the first argument: ``python -m plant_sims.sim_node NAME``."""
+    argv = sys.argv if args is None else args
+    name = argv[1] if len(argv) > 1 else ''
+    if name not in SIMULATORS:
+        print('usage: python -m plant_sims.sim_node {%s} [--ros-args ...]'
+              % ','.join(SIMULATORS), file=sys.stderr)
+        return 2
+    return _main(name, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,95 @@
+"""
+The closed loop over DDS against the offline runner, for every scenario in config/.
+
+In lockstep (the simulator steps on each effort, every node on ``/clock``) the loop makes the
+same calls on the same doubles as :func:`adaptive_rbf_control.offline.run_offline`, so the RMS
+errors agree; the issue asks for 1 %, the loop in fact gives them bit for bit. Runs are short
+(2 s simulated) to keep the suite fast. In wall time Example 1 stays within twice the offline
+RMS after adaptation (checked when the machine gives the loop its rate: on a machine busy with
+other work the check is skipped, saying so). ``--record`` has the recorder subscribed before
+the first tick.
+"""
+
+import json
+from pathlib import Path
+import struct
+
+from adaptive_rbf_control import metrics
+from adaptive_rbf_control.config import load_scenario
+from adaptive_rbf_control.offline import run_offline
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = sorted((ROOT / 'config').glob('*.yaml'))
+DURATION_S = 2.0
+RUNNER = ('-m', 'adaptive_rbf_control.scenario')
+# Wall time: more missed ticks than this fraction means other work starves the loop.
+OVERLOADED = 0.01
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+
+def _run(node_processes, tmp_path, config, *options, timeout_s=180.0) -> dict:
+    summary = tmp_path / 'summary.json'
+    runner = node_processes('scenario', *RUNNER, str(config), *options,
+                            '--summary-json', str(summary))
+    status = runner.wait(timeout_s)
+    assert status == 0, 'scenario exited with %d:\n%s' % (status, runner.stderr())
+    assert 'Traceback' not in runner.stderr(), runner.stderr()
+    return json.loads(summary.read_text())
+
+
+def _offline_rms(config, duration_s, after_s=None):
+    result = run_offline(load_scenario(config), duration_s)
+    error = result.error
+    return result, [metrics.rms(error[:, j], result.t, after_s) for j in range(error.shape[1])]
+
+
+@pytest.mark.parametrize('config', CONFIGS, ids=[path.stem for path in CONFIGS])
+def test_lockstep_matches_offline(config, node_processes, tmp_path):
+    """The lockstep loop over DDS gives the offline RMS error (within 1 %; in fact equal)."""
+    summary = _run(node_processes, tmp_path, config, '--duration', str(DURATION_S))
+    result, expected = _offline_rms(config, DURATION_S)
+    assert summary['mode'] == 'lockstep'
+    assert summary['ticks'] == len(result.t) and summary['lost_ticks'] == 0
+    assert summary['missed_ticks'] == 0 and summary['late_ticks'] == 0
+    for got, want in zip(summary['rms'], expected):
+        assert got == pytest.approx(want, rel=0.01), (summary['rms'], expected)
+    peaks = [metrics.peak(result.effort[:, i]) for i in range(result.effort.shape[1])]
+    assert summary['peak_effort'] == pytest.approx(peaks, rel=0.01)
+
+
+def test_realtime_example1_within_twice_offline(node_processes, tmp_path):
+    """In wall time at 1 kHz, Example 1's RMS after adaptation is within 2x of offline."""
+    config = ROOT / 'config' / 'example1_f_unknown.yaml'
+    duration_s = 5.0
+    summary = _run(node_processes, tmp_path, config, '--realtime', '--duration',
+                   str(duration_s))
+    assert summary['mode'] == 'realtime' and summary['ticks'] > 0.5 * duration_s * 1000
+    if summary['missed_ticks'] > OVERLOADED * summary['ticks']:
+        pytest.skip('the controller missed %d of %d ticks: the machine does not give the '
+                    'loop its 1 kHz now, so the wall-time claim cannot be checked' % (
+                        summary['missed_ticks'], summary['ticks']))
+    after_s = summary['rms_after_s']
+    _, expected = _offline_rms(config, duration_s, after_s)
+    assert summary['rms_after'][0] <= 2.0 * expected[0], (summary, expected)
+
+
+def test_record_starts_before_the_loop(node_processes, tmp_path):
+    """With --record, the recording starts with the first tick (t = 0) and runs to the end."""
+    from mcap.reader import make_reader
+    config = ROOT / 'config' / 'example1_f_unknown.yaml'
+    recording = tmp_path / 'run.mcap'
+    summary = _run(node_processes, tmp_path, config, '--duration', '1.0', '--record',
+                   str(recording))
+    stamps = {}
+    with open(recording, 'rb') as stream:
+        for _, channel, message in make_reader(stream).iter_messages(
+                topics=['/controller/internals', '/state', '/clock']):
+            # CDR: 4-byte encapsulation header, then the stamp (int32 sec, uint32 nanosec).
+            sec, nanosec = struct.unpack_from('<iI', message.data, 4)
+            stamps.setdefault(channel.topic, []).append(sec * 1_000_000_000 + nanosec)
+    for topic in ('/controller/internals', '/state', '/clock'):
+        assert stamps.get(topic), 'nothing recorded on %s' % topic
+        assert min(stamps[topic]) == 0, '%s misses the first step' % topic
+    assert max(stamps['/controller/internals']) >= (summary['ticks'] - 1) * 1_000_000

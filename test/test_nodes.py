@@ -1,0 +1,274 @@
+"""
+The nodes as separate processes over DDS: start-up on defaults, retuning, reset, shutdown.
+
+Every test runs in a ROS domain of its own on loopback (the ``ros_env`` fixture) and waits for
+its peers by bounded polling. Parameters are set through the controller's standard parameter
+services with an rclpy client, which is what ``ros2 param set`` does.
+"""
+
+import math
+from pathlib import Path
+import signal
+import time
+
+from adaptive_rbf_control.nodes.controller import LOOP_INTERNALS
+from diagnostic_msgs.msg import DiagnosticArray
+from plant_sims import make_plant
+import pytest
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[1]
+CONTROLLER = ('-m', 'adaptive_rbf_control.nodes.controller')
+REFERENCE = ('-m', 'adaptive_rbf_control.nodes.reference')
+SIMULATOR = ('-m', 'plant_sims.sim_node')
+THEOREM2_INTERNALS = ('e', 'e_dot', 'r', 'u1', 'u2', 'f_hat', 'g_hat', 'weight_norm_f',
+                      'weight_norm_g', 'projection_active')
+STARTUP_S = 45.0
+
+
+class Probe:
+    """A node in the test process that watches the loop and calls its services."""
+
+    def __init__(self, context) -> None:
+        from rclpy.node import Node
+        self.node = Node('probe', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.internals = []
+        self.efforts = []
+        self.states = []
+        self.diagnostics = []
+        self.node.create_subscription(JointState, 'controller/internals',
+                                      self.internals.append, qos)
+        self.node.create_subscription(JointState, 'effort', self.efforts.append, qos)
+        self.node.create_subscription(JointState, 'state', self.states.append, qos)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      self.diagnostics.append, 10)
+
+    def spin_until(self, condition, what: str, timeout_s: float = STARTUP_S) -> None:
+        """Spin until ``condition()`` holds; fail after ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            assert time.monotonic() < deadline, 'timed out after %g s waiting for %s' % (
+                timeout_s, what)
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def spin_for(self, seconds: float) -> None:
+        """Process messages for ``seconds``."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def call(self, service_type, name: str, request):
+        """Call a service once it is there and return the response."""
+        client = self.node.create_client(service_type, name)
+        self.spin_until(client.service_is_ready, 'service %s' % name)
+        future = client.call_async(request)
+        self.spin_until(future.done, 'the answer of %s' % name, 10.0)
+        self.node.destroy_client(client)
+        return future.result()
+
+    def set_parameters(self, *parameters: Parameter):
+        """Set parameters one by one (``ros2 param set``); return the results."""
+        request = SetParameters.Request(parameters=[p.to_parameter_msg() for p in parameters])
+        return self.call(SetParameters, '/controller/set_parameters', request).results
+
+    def set_atomically(self, *parameters: Parameter):
+        """Set parameters all or none; return the result."""
+        request = SetParametersAtomically.Request(
+            parameters=[p.to_parameter_msg() for p in parameters])
+        return self.call(SetParametersAtomically, '/controller/set_parameters_atomically',
+                         request).result
+
+    def get(self, name: str):
+        """Return a controller parameter's value, read with its get_parameters service."""
+        response = self.call(GetParameters, '/controller/get_parameters',
+                             GetParameters.Request(names=[name]))
+        return parameter_value_to_python(response.values[0])
+
+    def latest(self, name: str) -> float:
+        """Return an internal's value in the newest internals message."""
+        message = self.internals[-1]
+        return message.position[list(message.name).index(name)]
+
+    def controller_status(self):
+        """Return the newest diagnostics status of the controller, or None."""
+        for message in reversed(self.diagnostics):
+            for status in message.status:
+                if status.name.startswith('controller'):
+                    return status
+        return None
+
+
+@pytest.fixture
+def probe(rclpy_context):
+    """Yield a Probe in the test's domain."""
+    watcher = Probe(rclpy_context)
+    yield watcher
+    watcher.node.destroy_node()
+
+
+def _start_loop(node_processes, *extra: str):
+    return [node_processes('controller', *CONTROLLER, *extra),
+            node_processes('reference', *REFERENCE, *extra),
+            node_processes('siso_sim', *SIMULATOR, 'siso_sim', *extra)]
+
+
+def _assert_clean_exit(process, status: int) -> None:
+    assert status == 0, '%s exited with %d:\n%s' % (process.name, status, process.stderr())
+    assert 'Traceback' not in process.stderr(), process.stderr()
+
+
+def _filtered_error_holds(probe: Probe, lambda_1: float) -> bool:
+    """Tell whether the newest internals satisfy r = e' + lambda_1 e, (2) with n = 2."""
+    e, e_dot, r = (probe.latest(name) for name in ('e', 'e_dot', 'r'))
+    return math.isclose(r, e_dot + lambda_1 * e, rel_tol=1e-9, abs_tol=1e-12)
+
+
+def _status_value(status, key: str) -> str:
+    return next(kv.value for kv in status.values if kv.key == key)
+
+
+def test_defaults_loop_runs_and_stops_cleanly(node_processes, probe):
+    """With no arguments the three nodes find each other and run Example 1 (Theorem 2)."""
+    controller, reference, simulator = _start_loop(node_processes)
+    probe.spin_until(lambda: len(probe.internals) >= 500 and probe.efforts and probe.states,
+                     '500 ticks of the loop')
+    names = tuple(probe.internals[-1].name)
+    assert names == THEOREM2_INTERNALS + LOOP_INTERNALS
+    assert all(math.isfinite(v) for v in probe.internals[-1].position)
+    assert abs(probe.latest('e')) < 0.5, 'the default loop does not track y_d = sin(2 pi t)'
+    assert probe.efforts[-1].name == ['u'] and len(probe.efforts[-1].effort) == 1
+    assert probe.states[-1].name == ['x']
+    probe.spin_until(lambda: probe.controller_status() is not None, 'diagnostics', 5.0)
+    status = probe.controller_status()
+    assert _status_value(status, 'law') == 'theorem2'
+    assert _status_value(status, 'trigger') == 'timer'
+    assert float(_status_value(status, 'rate_hz')) > 0.0
+
+    _assert_clean_exit(controller, controller.stop(signal.SIGINT))
+    probe.spin_until(lambda: list(probe.efforts[-1].effort) == [0.0],
+                     'the final safe effort', 5.0)
+    _assert_clean_exit(simulator, simulator.stop(signal.SIGTERM))
+    _assert_clean_exit(reference, reference.stop(signal.SIGINT))
+
+
+def test_live_retuning_checks_and_reset(node_processes, probe):
+    """Gains change on a running loop; bad values are refused with a reason; reset works."""
+    _start_loop(node_processes)
+    probe.spin_until(lambda: len(probe.internals) >= 200, 'the loop')
+    assert _filtered_error_holds(probe, 15.0)
+
+    results = probe.set_parameters(Parameter('kv', value=40.0),
+                                   Parameter('lambda', value=[20.0]))
+    assert all(result.successful for result in results), [r.reason for r in results]
+    count = len(probe.internals)
+    probe.spin_until(lambda: len(probe.internals) > count + 50, 'ticks after the change')
+    assert _filtered_error_holds(probe, 20.0), 'lambda was not applied'
+    assert probe.get('kv') == 40.0
+    probe.spin_until(lambda: probe.controller_status() is not None
+                     and _status_value(probe.controller_status(), 'kv') == '40.0',
+                     'kv = 40.0 in the diagnostics', 5.0)
+
+    refused = {
+        'kv': ('fast', 'type'),
+        'lambda': ([-1.0], 'lambda must be a list of finite numbers > 0'),
+        'g_l': (0.0, 'g_l must be a finite number > 0'),
+        'effort_min': ([2.0e6], 'effort_min must be < effort_max'),
+        'law': ('pid', 'read-only'),
+        'rate_hz': (500.0, 'read-only'),
+    }
+    for name, (value, reason) in refused.items():
+        result, = probe.set_parameters(Parameter(name, value=value))
+        assert not result.successful, '%s = %r was accepted' % (name, value)
+        assert reason in result.reason, (name, result.reason)
+    result, = probe.set_parameters(Parameter('kv', value=0.0))
+    assert not result.successful and 'kv must be a finite number > 0' in result.reason
+    result, = probe.set_parameters(Parameter('lambda', value=[15.0, 10.0]))
+    assert not result.successful and 'order' in result.reason, result.reason
+    result = probe.set_atomically(Parameter('kv', value=50.0), Parameter('g_l', value=-1.0))
+    assert not result.successful
+    assert probe.get('kv') == 40.0, 'a refused set changed kv'
+
+    count = len(probe.internals)
+    probe.spin_until(lambda: len(probe.internals) > count + 50, 'the loop after refusals')
+    assert _filtered_error_holds(probe, 20.0)
+    assert probe.latest('late_ticks') >= 0.0
+
+    probe.spin_until(lambda: probe.latest('weight_norm_f') > 0.01, 'the weights to adapt')
+    before = probe.latest('weight_norm_f')
+    response = probe.call(Trigger, '/controller/reset_adaptation', Trigger.Request())
+    assert response.success, response.message
+    count = len(probe.internals)
+    probe.spin_until(lambda: len(probe.internals) > count + 100, 'ticks after the reset')
+    after = min(m.position[list(m.name).index('weight_norm_f')]
+                for m in probe.internals[count:])
+    assert after < 0.1 * before, (before, after)
+
+
+def test_simulators_start_without_arguments(node_processes, probe):
+    """mems_sim and two_link_sim start on their defaults, publish, and stop on SIGINT."""
+    mems = node_processes('mems_sim', *SIMULATOR, 'mems_sim')
+    arm = node_processes('two_link_sim', *SIMULATOR, 'two_link_sim')
+    wanted = {tuple(make_plant('mems').joint_names), tuple(make_plant('two_link').joint_names)}
+    probe.spin_until(lambda: wanted <= {tuple(m.name) for m in probe.states[-50:]},
+                     'states of both simulators')
+    _assert_clean_exit(mems, mems.stop())
+    _assert_clean_exit(arm, arm.stop())
+
+
+def test_scenario_runner_starts_without_arguments(node_processes, probe):
+    """``scenario`` alone runs Example 1 in lockstep; SIGINT stops it and its nodes cleanly."""
+    runner = node_processes('scenario', '-m', 'adaptive_rbf_control.scenario')
+    probe.spin_until(lambda: len(probe.internals) >= 100, 'the lockstep loop')
+    assert probe.internals[0].header.stamp.sec == 0
+    _assert_clean_exit(runner, runner.stop(timeout=30.0))
+    assert 'scenario example1_f_g_unknown: theorem2, lockstep' in runner.stdout()
+    probe.spin_until(lambda: 'controller' not in probe.node.get_node_names(),
+                     'the controller to go', 10.0)
+
+
+def test_bad_configuration_is_one_line(node_processes, tmp_path):
+    """A bad value stops a node with ``<exe>: <file>: <key>: <reason>``, status 1."""
+    integer = tmp_path / 'integer.yaml'
+    integer.write_text('controller:\n  ros__parameters:\n    kv: 20\n')
+    unknown = tmp_path / 'unknown.yaml'
+    unknown.write_text('controller:\n  ros__parameters:\n    kvv: 20.0\n')
+    cases = {
+        'negative': ((*CONTROLLER, '--ros-args', '-p', 'kv:=-1.0'),
+                     'controller: command line: kv: must be a finite number > 0 and <= 1e+06 '
+                     '(got -1.0)'),
+        'integer': ((*CONTROLLER, '--ros-args', '--params-file', str(integer)),
+                    'controller: %s: kv: must be a finite number > 0' % integer),
+        'unknown': ((*CONTROLLER, '--ros-args', '--params-file', str(unknown)),
+                    'controller: %s: kvv: unknown parameter of controller; known: F' % unknown),
+        'plant': ((*CONTROLLER, '--ros-args', '-p', 'law:=theorem3'),
+                  'controller: command line: law theorem3 does not fit plant benchmark'),
+        'state': ((*SIMULATOR, 'siso_sim', '--ros-args', '-p', 'initial_state:=[1.0]'),
+                  'siso_sim: command line: initial_state must have 2 values'),
+    }
+    processes = {name: node_processes(name, *args) for name, (args, _) in cases.items()}
+    for name, (_, expected) in cases.items():
+        process = processes[name]
+        assert process.wait() == 1, process.stderr()
+        lines = process.stderr().strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(expected), lines
+
+
+def test_every_scenario_has_a_launch_file():
+    """launch/<scenario>.launch.py exists for each config/<scenario>.yaml, on that file."""
+    assert (ROOT / 'launch' / 'scenario.launch.py').is_file()
+    for config in sorted((ROOT / 'config').glob('*.yaml')):
+        launch = ROOT / 'launch' / ('%s.launch.py' % config.stem)
+        assert launch.is_file(), 'no launch file for %s' % config.name
+        text = launch.read_text()
+        compile(text, str(launch), 'exec')
+        assert "CONFIG = '%s'" % config.name in text, launch
