@@ -1,4 +1,5 @@
-"""Build the core objects of a loop from validated parameter dicts.
+"""
+Build the core objects of a loop from validated parameter dicts.
 
 The ROS nodes and the offline runner both call these functions on the same flat parameter
 dicts (:mod:`adaptive_rbf_control.parameters`), so the controller object that runs offline, in
@@ -39,7 +40,8 @@ def seconds(t_ns: int) -> float:
 
 
 def tick_dt(t_ns: int, prev_t_ns, nominal_ns: int) -> float:
-    """Return the measured dt (s) of a tick at ``t_ns`` after one at ``prev_t_ns``.
+    """
+    Return the measured dt (s) of a tick at ``t_ns`` after one at ``prev_t_ns``.
 
     The first tick (``prev_t_ns`` is None) uses the nominal period. Offline and in the node
     the same integer arithmetic gives the same float, so both runs agree number for number.
@@ -83,7 +85,8 @@ def _network(params: dict, plant: PlantModel, of_g: bool = False) -> RBFNetwork:
 
 
 def controller_gains(params: dict, plant: PlantModel):
-    """Return the gains object of ``params['law']`` built from ``params``.
+    """
+    Return the gains object of ``params['law']`` built from ``params``.
 
     This is the one place a set of parameter values becomes gains: the node's on-set callback
     calls it on the candidate set, and a ValueError (with the reason) rejects the whole set.
@@ -117,7 +120,8 @@ def controller_gains(params: dict, plant: PlantModel):
 
 
 def controller_input(params: dict, plant: PlantModel) -> Callable[[np.ndarray], np.ndarray]:
-    """Return the map from the plant's physical state to what the law takes.
+    """
+    Return the map from the plant's physical state to what the law takes.
 
     The adaptive laws take the paper's controller coordinates (x of (1), z of (30)); the LQR,
     designed on the physical model's linearisation as in Example 2, and the PID take the
@@ -156,7 +160,8 @@ def make_controller(params: dict, plant: PlantModel):
 
 def operating_point(plant: PlantModel,
                     set_point: Sequence[float]) -> Tuple[np.ndarray, np.ndarray]:
-    """Return the equilibrium (x_eq, u_eq) of ``plant`` whose outputs equal ``set_point``.
+    """
+    Return the equilibrium (x_eq, u_eq) of ``plant`` whose outputs equal ``set_point``.
 
     Solves derivative(x_eq, u_eq) = 0 with the output states fixed, from the plant's default
     initial state; for the MEMS actuator at gap 0.5 this is Q = 10, V_in = 0.05.

@@ -1,4 +1,5 @@
-"""PNG figures of runs, of the kind the paper shows (Figs. 3-9), with matplotlib's Agg backend.
+"""
+PNG figures of runs, of the kind the paper shows (Figs. 3-9), with matplotlib's Agg backend.
 
 Both the paper runner and ``replay plot`` draw from a :class:`~adaptive_rbf_control.offline.
 RunResult`, whether it came from an offline run or was read back from a recording.
@@ -27,7 +28,8 @@ def _mark(axes, events: Sequence[Tuple[float, str]]) -> None:
 
 def plot_run(result: RunResult, path: Path, title: str = '',
              events: Sequence[Tuple[float, str]] = ()) -> Path:
-    """Draw tracking, error, effort and the adaptive internals of one run into ``path``.
+    """
+    Draw tracking, error, effort and the adaptive internals of one run into ``path``.
 
     ``events`` are (time, label) pairs marked on every panel: disturbances, parameter changes.
     """

@@ -1,4 +1,5 @@
-"""Run a scenario without ROS, with the same objects and arithmetic as the loop over DDS.
+"""
+Run a scenario without ROS, with the same objects and arithmetic as the loop over DDS.
 
 Each controller period k, at t_k = k * period (integer nanoseconds):
 
@@ -23,7 +24,8 @@ import numpy as np
 
 @dataclass
 class RunResult:
-    """The time series of one run, one row per controller tick.
+    """
+    The time series of one run, one row per controller tick.
 
     Attributes
     ----------
@@ -39,6 +41,7 @@ class RunResult:
         The controller's internals (e, r, u1, u2, f_hat, g_hat, weight norms, ...).
     state : ndarray, shape (K, states)
         The plant's physical state.
+
     """
 
     scenario: str
@@ -62,7 +65,8 @@ class RunResult:
 def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
                 progress: Optional[Callable[[float], None]] = None,
                 progress_every_s: float = 1.0) -> RunResult:
-    """Run ``scenario`` for ``duration_s`` simulated seconds (default: its ``duration_s``).
+    """
+    Run ``scenario`` for ``duration_s`` simulated seconds (default: its ``duration_s``).
 
     Parameters
     ----------
@@ -72,12 +76,15 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
         Simulated time; the scenario's own by default.
     progress : callable, optional
         Called with the simulated time every ``progress_every_s`` simulated seconds.
+    progress_every_s : float
+        How often (simulated seconds) ``progress`` is called.
 
     Raises
     ------
     ValueError
         If the controller and the simulator run at different rates (the lockstep loop needs
         one period), or the plant leaves its valid region.
+
     """
     plant = factory.make_plant(scenario.plant)
     controller = factory.make_controller(scenario.controller, plant)
@@ -129,7 +136,8 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
 
 
 def settling_times(result: RunResult, events: Sequence[float], band: float) -> list:
-    """Return, for each event time, how long output 0 takes to stay within ``band`` of y_d.
+    """
+    Return, for each event time, how long output 0 takes to stay within ``band`` of y_d.
 
     Each event's window ends at the next event, so one disturbance does not count as the
     previous one's failure to settle.
@@ -146,7 +154,8 @@ def settling_times(result: RunResult, events: Sequence[float], band: float) -> l
 
 def summarise(result: RunResult, rms_after_s: float, events: Sequence[float] = (),
               band: float = 0.01) -> dict:
-    """Return the run's figures: RMS error per output (whole run and after adaptation), peaks.
+    """
+    Return the run's figures: RMS error per output (whole run and after adaptation), peaks.
 
     The "after adaptation" RMS is taken over t >= ``rms_after_s``; the paper does not say how
     its RMS was taken, so both are reported. ``events`` (disturbance times) add the settling

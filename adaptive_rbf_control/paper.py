@@ -1,4 +1,5 @@
-"""``make paper``: run every scenario of the paper, print the table, write JSON and figures.
+"""
+``make paper``: run every scenario of the paper, print the table, write JSON and figures.
 
 Usage::
 
@@ -78,7 +79,8 @@ def disturbance_events(scenario) -> list:
 
 
 def run_recorded(path: Path, out: Path, duration_s: float, label: str) -> RunResult:
-    """Run ``path`` over DDS (the ``scenario`` runner, lockstep), record it, read it back.
+    """
+    Run ``path`` over DDS (the ``scenario`` runner, lockstep), record it, read it back.
 
     The figures and the table then come from the recording, as ``replay`` would read it.
     """
@@ -96,7 +98,8 @@ def run_recorded(path: Path, out: Path, duration_s: float, label: str) -> RunRes
 
 def run_all(paths: Sequence[Path], out: Path, duration_s: Optional[float] = None,
             source: str = 'dds') -> List[dict]:
-    """Run the scenarios, write results.json and the figures into ``out``; return the rows.
+    """
+    Run the scenarios, write results.json and the figures into ``out``; return the rows.
 
     ``source`` is ``dds`` (each scenario run over ROS and recorded; the numbers come from the
     recording) or ``offline`` (the offline runner, no ROS).

@@ -1,4 +1,5 @@
-"""Every node's parameters: name, type, default, range, description and whether it is read-only.
+"""
+Every node's parameters: name, type, default, range, description and whether it is read-only.
 
 One table per executable. The ROS nodes declare their parameters from these tables (with a
 ``ParameterDescriptor`` carrying the description and range), and the offline runner validates a
@@ -23,7 +24,8 @@ SIMULATORS = {'benchmark': 'siso_sim', 'mems': 'mems_sim', 'two_link': 'two_link
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """One parameter of a node.
+    """
+    One parameter of a node.
 
     Attributes
     ----------
@@ -42,6 +44,7 @@ class ParameterSpec:
         When True the lower bound is exclusive (``> low`` rather than ``>= low``).
     choices : tuple of str, optional
         Allowed values of a string, or of every element of a string array.
+
     """
 
     name: str
@@ -66,18 +69,20 @@ class ParameterSpec:
                 'string_array': 'a list of strings'}[self.kind]
         if self.choices is not None:
             what += ' from {' + ', '.join(self.choices) + '}'
+        number = '%d' if self.kind.startswith('int') else '%g'
         if self.low is not None and self.high is not None and not self.low_open:
-            what += ' in [%g, %g]' % (self.low, self.high)
+            what += (' in [%s, %s]' % (number, number)) % (self.low, self.high)
         elif self.low is not None:
-            what += (' > %g' if self.low_open else ' >= %g') % self.low
+            what += ((' > ' if self.low_open else ' >= ') + number) % self.low
             if self.high is not None:
-                what += ' and <= %g' % self.high
+                what += (' and <= ' + number) % self.high
         elif self.high is not None:
-            what += ' <= %g' % self.high
+            what += (' <= ' + number) % self.high
         return what
 
     def check(self, value: Any) -> Value:
-        """Return ``value`` converted to this parameter's type, or raise ValueError.
+        """
+        Return ``value`` converted to this parameter's type, or raise ValueError.
 
         Types are strict, as rclpy's are: YAML ``20`` is an integer and is refused where a
         double is expected, with a reason that says to write ``20.0``.
@@ -324,7 +329,8 @@ def defaults(table: Sequence[ParameterSpec]) -> dict:
 
 def validate(table: Sequence[ParameterSpec], values: Mapping[str, Any],
              where: str = '') -> dict:
-    """Check ``values`` against ``table`` and return them merged over the defaults.
+    """
+    Check ``values`` against ``table`` and return them merged over the defaults.
 
     Parameters
     ----------
@@ -340,6 +346,7 @@ def validate(table: Sequence[ParameterSpec], values: Mapping[str, Any],
     ValueError
         On an unknown name (listing the known ones) or a value out of range, with the
         reason that says what is allowed.
+
     """
     specs = {spec.name: spec for spec in table}
     prefix = where + ': ' if where else ''

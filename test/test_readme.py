@@ -50,7 +50,8 @@ def agrees(shown: float, value: float) -> bool:
 @pytest.mark.slow
 @pytest.mark.parametrize('name', sorted(results_rows()))
 def test_results_table_is_what_the_runs_give(name):
-    """Every RMS in the README's table is what the offline runner gives now, to its digits.
+    """
+    Every RMS in the README's table is what the offline runner gives now, to its digits.
 
     ``make paper`` takes them from lockstep runs over DDS, which test_lockstep.py shows give
     the offline numbers.
