@@ -157,7 +157,7 @@ VARIANTS = (
     {'projection': 'paper'},
     {'rbf.normalised_g': False},
     {'rbf.normalised_g': False, 'projection': 'paper'},
-    {'sliding_switch': 'saturation', 'boundary_layer': 0.05},
+    {'sliding_switch': 'sign'},
     {'sliding_switch': 'tanh', 'boundary_layer': 0.05},
 )
 

@@ -175,9 +175,10 @@ CONTROLLER = (
     _p('projection', 'discrete_safe', 'projection of the g network (theorem2): paper = (26) '
        'exactly; discrete_safe = (26) plus a minimum-norm correction keeping g_hat(x) >= g_l',
        choices=('discrete_safe', 'paper')),
-    _p('sliding_switch', 'sign', 'switch of the sliding term u2 (theorem2): sign (the paper), '
-       'saturation or tanh with boundary_layer', choices=('sign', 'saturation', 'tanh')),
-    _p('boundary_layer', 0.0, 'width of the boundary layer of the saturation/tanh switch '
+    _p('sliding_switch', 'saturation', 'switch of the sliding term u2 (theorem2): saturation '
+       'or tanh with boundary_layer (no chattering at a finite rate), or sign (the paper)',
+       choices=('sign', 'saturation', 'tanh')),
+    _p('boundary_layer', 0.05, 'width of the boundary layer of the saturation/tanh switch '
        '(units of r); must be > 0 for those', **NON_NEGATIVE, high=1.0e6),
     _p('robust_modification', 'none', 'robust weight update: none (the paper), sigma '
        '(sigma-modification) or e_modification', choices=('none', 'sigma', 'e_modification')),

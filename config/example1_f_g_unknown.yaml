@@ -12,7 +12,8 @@ controller:
     g_l: 1.0                   # paper
     g_hat_initial: 2.0         # paper: g_hat(0) > g_l; 2 is the mean of g
     projection: discrete_safe  # paper form: "paper"
-    sliding_switch: sign       # paper
+    sliding_switch: saturation # paper: sign, which chatters at the tick rate (README)
+    boundary_layer: 0.05
     effort_min: [-100.0]
     effort_max: [100.0]
     rbf:
@@ -21,6 +22,7 @@ controller:
       centre_high: [1.0, 1.0]
       width: [1.0, 1.0]        # open in the paper
       normalised: false
+      normalised_g: true       # open in the paper: g_hat a convex combination of P (README)
       seed: 1
       initial_weight: 0.0      # paper: "very small"
 reference:
