@@ -1,4 +1,5 @@
-"""Where the continuous-time law of Theorem 2 breaks at a finite rate, and the fixes hold.
+"""
+Where the continuous-time law of Theorem 2 breaks at a finite rate, and the fixes hold.
 
 Example 1 (f and g unknown) run offline for a few seconds at the scenario's 1 kHz, with the
 fixed forms (the defaults) and with the paper's forms selected.
@@ -47,8 +48,8 @@ def test_normalised_g_network_keeps_the_projection_bounded():
     boxed = run(projection='discrete_safe', **{'rbf.normalised_g': True})
     inflated = run(projection='discrete_safe', **{'rbf.normalised_g': False})
     assert internal(boxed, 'weight_norm_g').max() < 100.0
-    assert internal(inflated, 'weight_norm_g').max() > 100 * internal(boxed,
-                                                                     'weight_norm_g').max()
+    bound = internal(boxed, 'weight_norm_g').max()
+    assert internal(inflated, 'weight_norm_g').max() > 100 * bound
 
 
 def test_boundary_layer_removes_the_chattering_of_sign():
