@@ -97,6 +97,13 @@ def controller_gains(params: dict, plant: PlantModel):
         raise ValueError('law %s does not fit plant %s (%d outputs): use %s' % (
             law, plant.name, plant.n_outputs,
             'theorem3, pid or lqr' if _is_mimo(plant) else 'theorem1, theorem2, pid or lqr'))
+    lambdas = params['lambda']
+    if law in ('theorem1', 'theorem2') and len(lambdas) != plant.relative_degree - 1:
+        raise ValueError('lambda must have %d value%s (lambda_1..lambda_%d of (2): plant %s has '
+                         'relative degree %d) (got %d)' % (
+                             plant.relative_degree - 1, '' if plant.relative_degree == 2 else 's',
+                             plant.relative_degree - 1, plant.name, plant.relative_degree,
+                             len(lambdas)))
     common = {'kv': params['kv'], 'lambdas': tuple(params['lambda']), 'effort_min': low,
               'effort_max': high, 'robust_modification': params['robust_modification'],
               'sigma': params['sigma']}
