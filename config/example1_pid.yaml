@@ -1,14 +1,15 @@
-# Example 1 with the PID baseline: the linear part of Theorem 1's law, (kv + lambda_1) e' +
-# kv lambda_1 e with kv = 20, lambda_1 = 15, divided by the mean of g (2), plus integral action.
-# No model of f or g. Same plant, reference and start as example1_f_unknown.yaml.
+# Example 1 with the PID baseline, no model of f or g. Gains by pole placement on x'' = g u with
+# g = 2 (the mean of g): closed-loop poles at -kv = -20 and -lambda_1 = -15 (those of Theorem 1's
+# error dynamics) plus -10 for the integral: s^3 + 45 s^2 + 650 s + 3000 = 0, so kd = 45/2,
+# kp = 650/2, ki = 3000/2. Same plant, reference and start as example1_f_unknown.yaml.
 controller:
   ros__parameters:
     law: pid
     plant: benchmark
     rate_hz: 1000.0
-    kp: [150.0]
-    ki: [500.0]
-    kd: [17.5]
+    kp: [325.0]
+    ki: [1500.0]
+    kd: [22.5]
     anti_windup: back_calculation
     effort_min: [-100.0]
     effort_max: [100.0]

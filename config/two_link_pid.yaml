@@ -1,13 +1,15 @@
-# Example 3 with a PID per joint: kp = Kv Lambda and kd = Kv + Lambda of Theorem 3's linear
-# part, scaled by the diagonal of M at theta2 = 0 (6.94, 0.71), plus integral action. No model.
+# Example 3 with a PID per joint, no model. Gains by pole placement on theta_i'' = tau_i / m_ii with
+# m_ii the diagonal of M at theta2 = 0 (6.94, 0.71): closed-loop poles at -Kv = -30 and
+# -Lambda = -20 (those of Theorem 3's error dynamics) plus -10 for the integral:
+# s^3 + 60 s^2 + 1100 s + 6000 = 0, so kd = 60 m_ii, kp = 1100 m_ii, ki = 6000 m_ii.
 controller:
   ros__parameters:
     law: pid
     plant: two_link
     rate_hz: 1000.0
-    kp: [4164.0, 426.0]
-    ki: [8000.0, 800.0]
-    kd: [347.0, 35.5]
+    kp: [7634.0, 781.0]
+    ki: [41640.0, 4260.0]
+    kd: [416.4, 42.6]
     anti_windup: back_calculation
     effort_min: [-500.0]
     effort_max: [500.0]
