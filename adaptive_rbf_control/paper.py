@@ -201,6 +201,42 @@ def format_variants(rows: Sequence[dict]) -> str:
     return '\n'.join(lines)
 
 
+#: Diagonals of the MEMS LQR's state weight Q over (Q, gap, gap'), R = 1: the paper does not
+#: print its weights, and the adaptive-versus-LQR comparison turns on them.
+LQR_WEIGHTS = ([1.0, 100.0, 1.0], [1.0, 10.0, 1.0], [1.0, 1000.0, 1.0], [0.1, 1000.0, 10.0])
+
+
+def run_lqr_weights(path: Path, duration_s: Optional[float] = None) -> List[dict]:
+    """Run the MEMS LQR scenario once per entry of :data:`LQR_WEIGHTS` (offline)."""
+    base = load_scenario(path)
+    events = [time for time, _ in disturbance_events(base)]
+    rows = []
+    for index, weights in enumerate(LQR_WEIGHTS, start=1):
+        controller = dict(base.controller, lqr_q=weights)
+        duration = base.scenario['duration_s'] if duration_s is None else duration_s
+        progress = Progress('[LQR weights %d/%d] %s' % (index, len(LQR_WEIGHTS), base.name),
+                            duration)
+        result = run_offline(dataclasses.replace(base, controller=controller),
+                             duration_s=duration, progress=progress)
+        progress.done()
+        summary = summarise(result, base.scenario['rms_after_s'], events=events,
+                            band=base.scenario['settling_band'])
+        rows.append({'scenario': base.name, 'lqr_q': weights, 'rms': summary['rms'],
+                     'rms_after': summary['rms_after'], 'settling_s': summary['settling_s']})
+    return rows
+
+
+def format_lqr_weights(rows: Sequence[dict]) -> str:
+    """Return the LQR weight rows as a Markdown table."""
+    lines = ['| MEMS LQR, diag(Q) | RMS e | RMS e after | settling after disturbances (s) |',
+             '|---|---|---|---|']
+    for row in rows:
+        lines.append('| %s | %.2g | %.2g | %s |' % (
+            ', '.join('%g' % v for v in row['lqr_q']), row['rms'][0], row['rms_after'][0],
+            ', '.join('%.2f' % v for v in row['settling_s'])))
+    return '\n'.join(lines)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``paper``."""
     parser = argparse.ArgumentParser(prog='paper', description=__doc__.split('\n')[0])
@@ -226,14 +262,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         rows = run_all(paths, args.out, args.duration, args.source)
         variants = [row for p in variants_of for row in run_variants(p, args.duration)]
+        weights = [row for p in paths if p.stem == 'mems_lqr'
+                   for row in run_lqr_weights(p, args.duration)]
     except (ConfigError, ValueError) as error:
         print('paper: %s' % error, file=sys.stderr)
         return 1
-    (args.out / 'variants.json').write_text(json.dumps(variants, indent=2) + '\n')
+    (args.out / 'variants.json').write_text(json.dumps(variants + weights, indent=2) + '\n')
     print(format_table(rows))
     if variants:
         print()
         print(format_variants(variants))
+    if weights:
+        print()
+        print(format_lqr_weights(weights))
     print('\nwrote %s, %s and the figures'
           % (args.out / 'results.json', args.out / 'variants.json'))
     return 0
