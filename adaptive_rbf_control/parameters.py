@@ -150,7 +150,8 @@ NON_NEGATIVE = {'low': 0.0}
 SAFE_EFFORTS = ('zero', 'hold')
 #: Default of both watchdogs (s): 20 periods at 1 kHz. On a loaded 2-core machine the
 #: wall-time loop's state gaps measured p99.9 5.4 ms with a few over 10 ms in 18 s; a timeout
-#: of a few periods would trip on those scheduling stalls, this one only on a real outage.
+#: of a few periods would trip on those scheduling stalls. With this one, 20 s of the loop
+#: beside four CPU-bound processes (621 Hz achieved) tripped neither watchdog.
 WATCHDOG_TIMEOUT_S = 0.02
 
 CONTROLLER = (
@@ -217,9 +218,9 @@ CONTROLLER = (
        read_only=True),
     _p('g_hat_initial', 2.0, "initial estimate g_hat of g, scaled into the g network's "
        'weights at start; must exceed g_l (theorem2)', read_only=True, **POSITIVE),
-    _p('state_timeout_s', WATCHDOG_TIMEOUT_S, 'watchdog: with no valid state for this long '
-       '(wall time, s; at least 2 periods) the controller publishes safe_effort and freezes '
-       'adaptation until a state comes (with use_sim_time it only reports the stall)',
+    _p('state_timeout_s', WATCHDOG_TIMEOUT_S, 'watchdog: with no valid state (or reference) '
+       'for this long (wall time, s; at least 2 periods) the controller publishes safe_effort '
+       'and freezes adaptation until one comes (with use_sim_time it only reports the stall)',
        read_only=True, **POSITIVE, high=60.0),
     _p('safe_effort', 'zero', 'effort published when none can be computed (stale or refused '
        'input, shutdown): zero (0 clipped into the effort limits) or hold (the last effort '

@@ -34,6 +34,11 @@ publisher on each topic meanwhile; they never publish. The simulator then waits 
 subscribers of ``state`` (``start_subscribers``), the controller and the recorder, before
 step 0, since discovery between each pair of processes takes its own time.
 
+SIGINT or SIGTERM ends the run early and stops the nodes as at its end (SIGINT to each, the
+loop's nodes before the recorder: the controller sends its final safe effort, the recording is
+closed); the summary of what was received is printed, and the exit status is 0 (no summary if
+no tick had come yet).
+
 """
 
 import argparse
@@ -78,6 +83,10 @@ _RECORDED_TOPICS = {'state': JointState, 'effort': JointState, 'reference': Join
 
 class RunError(RuntimeError):
     """The run could not be carried out (a node failed, the loop stalled)."""
+
+
+class Interrupted(RunError):
+    """SIGINT or SIGTERM stopped the runner before the run had a tick: a clean stop."""
 
 
 def default_config() -> Path:
@@ -168,6 +177,7 @@ class Watcher(Node):
         self.duration_s = duration_s
         self.n_inputs = n_inputs
         self.names: Optional[List[str]] = None
+        self.dt_index = 0
         self.internals: Optional[np.ndarray] = None
         self.effort = np.full((steps, n_inputs), np.nan)
         self.have = np.zeros(steps, dtype=bool)
@@ -197,6 +207,7 @@ class Watcher(Node):
         now = time.monotonic()
         if self.names is None:
             self.names = list(msg.name)
+            self.dt_index = self.names.index('dt')
             self.internals = np.full((self.steps, len(self.names)), np.nan)
             self.first_wall = now
         row = np.frombuffer(msg.position, dtype=np.float64)
@@ -206,7 +217,7 @@ class Watcher(Node):
         if self.realtime:
             if not self.done:
                 self.rows.append(row.copy())
-                self.elapsed_s += row[len(self.names) - 4]
+                self.elapsed_s += row[self.dt_index]
                 self.done = self.elapsed_s >= self.duration_s
             return
         k = self._index(msg)
@@ -371,7 +382,7 @@ class ScenarioRun:
     def _check_processes(self, what: str) -> None:
         """Raise RunError if a node has exited or the runner was interrupted."""
         if self.stop.requested:
-            raise RunError('interrupted while waiting for %s' % what)
+            raise Interrupted('stopped by a signal while waiting for %s' % what)
         for process in self.processes + ([self.recorder] if self.recorder else []):
             status = process.exited()
             if status is not None:
@@ -488,6 +499,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     summary = None
     try:
         summary = run.execute()
+    except Interrupted as error:
+        print('scenario: %s; no summary' % error, file=sys.stderr)
     except RunError as error:
         print('scenario: %s' % error, file=sys.stderr)
         status = 1

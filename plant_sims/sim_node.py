@@ -7,8 +7,9 @@ Run one on a scenario file, or with no arguments (the plant's default start)::
 
 Topics (relative names): publishes ``state`` (sensor_msgs/JointState: name = the plant's
 joints, position and velocity from ``plant.to_joint_state``, effort = the effort being applied,
-stamped with the simulation time of the sample) and, in lockstep, ``/clock``
-(rosgraph_msgs/Clock); subscribes ``effort`` (sensor_msgs/JointState, effort = u).
+stamped with the simulation time of the sample), in lockstep ``/clock`` (rosgraph_msgs/Clock),
+and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and at once when the effort
+watchdog trips or clears; subscribes ``effort`` (sensor_msgs/JointState, effort = u).
 
 Notes
 -----
@@ -41,15 +42,28 @@ by a whole period about every other tick, which alone triples Example 1's RMS er
 A plant that leaves its valid region (:class:`plant_sims.base.PlantOutOfRange`) stops the
 simulation with one error message; the node stays up until it is stopped.
 
+Faults. An effort whose names are not the plant's inputs, with the wrong number of values or
+a NaN or Inf (:class:`adaptive_rbf_control.guards.EffortCheck`) is dropped, counted
+(``rejected_efforts``) and logged at most once a second. Once control has started, a watchdog
+measures the wall time since the last valid effort. In wall time, after ``effort_timeout_s``
+without one, every period is integrated with the safe effort (``safe_effort``: zero, or hold
+the last one), at once rather than after waiting for an effort, until an effort comes: the
+plant never runs on a stale command for ever. Each episode is logged once and counted
+(``effort_timeouts``, ``safe_periods``) and ``/diagnostics`` reports it (ERROR). In lockstep
+the simulator waits for the effort of each step by design, so nothing is integrated without
+one and the timeout only reports the stall (WARN).
+
 """
 
+import math
 import sys
 import time
 from typing import List, Optional
 
-from adaptive_rbf_control import factory, parameters
+from adaptive_rbf_control import factory, guards, parameters
 from adaptive_rbf_control.config import ConfigError
 from adaptive_rbf_control.nodes import common
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from plant_sims.base import PlantOutOfRange
 from rclpy.node import Node
@@ -64,6 +78,9 @@ START_WAIT_S = 5.0
 REPUBLISH_S = 0.5
 #: Wall time: most periods integrated in one go to catch up with the clock.
 MAX_CATCH_UP = 5
+DIAGNOSTICS_PERIOD_S = 1.0
+#: Refused efforts are logged at most this often (rclpy's logger costs about 0.5 ms a call).
+REFUSAL_LOG_PERIOD_S = 1.0
 _WATCH_PERIOD_S = 0.05
 
 
@@ -97,6 +114,21 @@ class SimulatorNode(Node):
             self._simulator = factory.make_simulator(values, plant)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
+        period_ns = self._simulator.period_ns
+        timeout_ns = round(values['effort_timeout_s'] * common.NS_PER_S)
+        if timeout_ns < 2 * period_ns:
+            raise ConfigError('%s: effort_timeout_s: must be at least 2 periods of rate_hz = '
+                              '%g Hz, %g s (got %g)' % (
+                                  sources.where('effort_timeout_s'), values['rate_hz'],
+                                  2 * period_ns / common.NS_PER_S, values['effort_timeout_s']))
+        self._watchdog = guards.Watchdog(timeout_ns)
+        self._effort_check = guards.EffortCheck(plant.input_names)
+        self._hold = values['safe_effort'] == 'hold'
+        self._values = values
+        self._rejected_efforts = 0
+        self._last_rejection = ''
+        self._refusal_logged = -math.inf
+        self._safe_periods = 0
         self._plant = plant
         self._lockstep = values['lockstep']
         self._start_subscribers = values['start_subscribers']
@@ -110,7 +142,8 @@ class SimulatorNode(Node):
         self._clock_out = common.SerializedMessage(clock, [], clock.clock)
         self._latest = np.zeros(plant.n_inputs)
         self._latest_ns = -1  # stamp of the state the latest effort was computed from
-        self._published_ns = -2  # stamp of the latest state published
+        self._published_ns = -2  # stamp of the latest state published after the start
+        self._stamp_ns = 0  # stamp of the latest state published
         self._waiting = False
         self._late_efforts = 0
         self._periods = 0
@@ -122,14 +155,21 @@ class SimulatorNode(Node):
         self._published = self._created
 
         self._state_pub = self.create_publisher(JointState, 'state', common.PUBLISHER_QOS)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(JointState, 'effort', self._on_effort, common.LATEST_QOS)
         steady = common.steady_clock()
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         if self._lockstep:
             self._clock_pub = self.create_publisher(Clock, '/clock', common.CLOCK_QOS)
             self.create_timer(_WATCH_PERIOD_S, self._watch, clock=steady)
         else:
             self.create_timer(self._period_ns / common.NS_PER_S, self._on_wall_tick,
                               clock=steady)
+        # The first log call of a process takes about 50 ms (rclpy's caller lookup fills
+        # inspect's caches): made here, not when the watchdog trips.
+        self.get_logger().info('%s, %s at %g Hz; effort watchdog %g s, safe effort %s' % (
+            plant.name, 'lockstep' if self._lockstep else 'wall time', values['rate_hz'],
+            values['effort_timeout_s'], values['safe_effort']))
 
     def _publish_step(self) -> None:
         """Publish /clock and the state of the current step, both stamped t_k."""
@@ -142,20 +182,32 @@ class SimulatorNode(Node):
         position, velocity = self._simulator.joint_state()
         self._position[:] = position
         self._velocity[:] = velocity
+        # Stamps never go back (receivers refuse that): the instant of t_0 lies half a period
+        # before the first tick that integrates, which can precede the last state at rest.
+        stamp_ns = max(stamp_ns, self._stamp_ns)
+        self._stamp_ns = stamp_ns
         self._state_out.set_stamp(stamp_ns)
         self._state_out.publish(self._state_pub)
         self._published = time.monotonic()
 
     def _effort_of(self, msg: JointState) -> Optional[np.ndarray]:
-        """Return the message's effort, or None (and say why) if it does not fit the plant."""
-        effort = np.frombuffer(msg.effort, dtype=np.float64) if msg.effort else np.empty(0)
-        if effort.size != self._plant.n_inputs or not np.all(np.isfinite(effort)):
-            self.get_logger().error(
-                'effort ignored: it must be %d finite numbers %s (got %s)' % (
-                    self._plant.n_inputs, list(self._plant.input_names), list(msg.effort)),
-                throttle_duration_sec=1.0)
+        """Return the message's effort, or None (counted, and say why) if it does not fit."""
+        problem = self._effort_check.problem(msg.name, msg.effort)
+        if problem is not None:
+            self._rejected_efforts += 1
+            self._last_rejection = problem
+            now = time.monotonic()
+            if now - self._refusal_logged >= REFUSAL_LOG_PERIOD_S:
+                self._refusal_logged = now
+                self.get_logger().error('effort refused: %s (%d so far)' % (
+                    problem, self._rejected_efforts))
             return None
-        return effort
+        episode_ns = self._watchdog.feed(time.monotonic_ns())
+        if episode_ns is not None:
+            self.get_logger().info('effort again after %.3f s without: applying it' % (
+                episode_ns / common.NS_PER_S))
+            self._publish_diagnostics()
+        return np.frombuffer(msg.effort, dtype=np.float64)
 
     def _advance(self, effort: np.ndarray) -> bool:
         """Integrate one period; on leaving the valid region, stop the simulation."""
@@ -200,18 +252,31 @@ class SimulatorNode(Node):
             if (self._state_pub.get_subscription_count() >= self._start_subscribers
                     or now - self._created > START_WAIT_S):
                 self._started = True
+                self._watchdog.feed(time.monotonic_ns())  # armed: step 0 awaits its effort
                 self._publish_step()
-        elif now - self._published > REPUBLISH_S:
+            return
+        if self._watchdog.check(time.monotonic_ns()):
+            self.get_logger().warning(
+                'no effort for step %d (t = %.6f s) for %g s: lockstep waits for it' % (
+                    self._simulator.step_index, self._simulator.t,
+                    self._watchdog.timeout_ns / common.NS_PER_S))
+            self._publish_diagnostics()
+        if now - self._published > REPUBLISH_S:
             self._publish_step()
 
     def _on_wall_tick(self) -> None:
         if self._failed or not self._have_effort:
             self._publish_state(self.get_clock().now().nanoseconds)  # at rest, t = 0
             return
+        tripped = self._watchdog.check(time.monotonic_ns())
+        if tripped and not self._hold:
+            self._latest[:] = 0.0
         if self._start_ns is None:
             # t = 0 half a period before this tick: a later tick's jitter (under half a
             # period) then never changes which period is due.
             self._start_ns = time.monotonic_ns() - self._period_ns // 2
+        elif self._watchdog.tripped:
+            self._waiting = False  # no effort is on its way: integrate the safe one at once
         elif self._waiting:
             self._waiting = False  # the deadline: go on with the latest effort
             self._late_efforts += 1
@@ -219,6 +284,8 @@ class SimulatorNode(Node):
             self._waiting = True  # the effort of the latest state is still on its way
             return
         self._step_wall()
+        if tripped:  # reported after the step: logging takes longer than a period
+            self._report_trip()
 
     def _step_wall(self) -> None:
         """Integrate the periods due by the wall clock and publish the state."""
@@ -233,11 +300,59 @@ class SimulatorNode(Node):
             if not self._advance(self._latest):
                 return
         self._periods += max(behind, 0)
+        if self._watchdog.tripped:
+            self._safe_periods += max(behind, 0)
         self._applied[:] = self._latest
         # Stamp the instant the state is of (t_k), not the moment it is sent.
         stamp_ns -= now_ns - (self._start_ns + self._simulator.t_ns)
         self._publish_state(stamp_ns)
-        self._published_ns = stamp_ns
+        self._published_ns = self._stamp_ns
+
+    def _report_trip(self) -> None:
+        """Say that an episode without effort began: the safe effort is integrated from now."""
+        self.get_logger().warning(
+            'no effort for %g s: integrating %s effort %s until one comes' % (
+                self._watchdog.timeout_ns / common.NS_PER_S,
+                'the last' if self._hold else 'zero', list(self._latest)))
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        """Publish the simulation's status: the effort watchdog, refusals (1 Hz and on events)."""
+        status = DiagnosticStatus(name='%s: simulation' % self.get_name(),
+                                  hardware_id=self._plant.name)
+        status.level = DiagnosticStatus.OK
+        status.message = 'running'
+        now_ns = time.monotonic_ns()
+        silence = self._watchdog.age_s(now_ns)
+        if self._failed:
+            status.level = DiagnosticStatus.ERROR
+            status.message = 'stopped: the plant left its valid region'
+        elif self._watchdog.tripped and self._lockstep:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'no effort for %.3f s: waiting at step %d' % (
+                silence, self._simulator.step_index)
+        elif self._watchdog.tripped:
+            status.level = DiagnosticStatus.ERROR
+            status.message = 'no effort for %.3f s: integrating the safe effort (%s)' % (
+                silence, self._values['safe_effort'])
+        elif not (self._started or self._have_effort):
+            status.level = DiagnosticStatus.WARN
+            status.message = 'waiting for the controller'
+        entries = [
+            ('mode', 'lockstep' if self._lockstep else 'wall'),
+            ('t', '%.6f' % self._simulator.t), ('steps', str(self._simulator.step_index)),
+            ('effort_timeouts', str(self._watchdog.episodes)),
+            ('safe_periods', str(self._safe_periods)),
+            ('rejected_efforts', str(self._rejected_efforts)),
+            ('last_rejection', self._last_rejection),
+            ('late_efforts', str(self._late_efforts)),
+            ('since_effort_s', '%.6f' % silence),
+            ('safe_effort', self._values['safe_effort']),
+        ]
+        status.values = [KeyValue(key=key, value=value) for key, value in entries]
+        message = DiagnosticArray(status=[status])
+        message.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(message)
 
     def finish(self) -> None:
         """Say how many wall-time periods missed the effort of their own state."""

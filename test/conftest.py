@@ -23,6 +23,23 @@ def _prepend(path: str, current: str) -> str:
     return os.pathsep.join([path] + [p for p in parts if p != path])
 
 
+_SHARED_KEYS = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION',
+                'AMENT_PREFIX_PATH')
+
+
+def _ros_environment() -> dict:
+    """Return the environment of ``ros_env`` with the next domain of the run."""
+    domain = _FIRST_DOMAIN + next(_domains) % _DOMAIN_COUNT
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
+    env['AMENT_PREFIX_PATH'] = _prepend(sys.prefix, env.get('AMENT_PREFIX_PATH', ''))
+    env['PYTHONPATH'] = _prepend(str(ROOT), env.get('PYTHONPATH', ''))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
 @pytest.fixture
 def ros_env(monkeypatch) -> dict:
     """
@@ -32,18 +49,20 @@ def ros_env(monkeypatch) -> dict:
     the repository root in PYTHONPATH. The same variables are set in this process for the
     test's duration, so an rclpy context made here joins the same domain.
     """
-    domain = _FIRST_DOMAIN + next(_domains) % _DOMAIN_COUNT
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['RMW_IMPLEMENTATION'] = 'rmw_fastrtps_cpp'
-    env['AMENT_PREFIX_PATH'] = _prepend(sys.prefix, env.get('AMENT_PREFIX_PATH', ''))
-    env['PYTHONPATH'] = _prepend(str(ROOT), env.get('PYTHONPATH', ''))
-    env['PYTHONUNBUFFERED'] = '1'
-    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENTATION',
-                'AMENT_PREFIX_PATH'):
+    env = _ros_environment()
+    for key in _SHARED_KEYS:
         monkeypatch.setenv(key, env[key])
     return env
+
+
+@pytest.fixture(scope='module')
+def module_ros_env() -> dict:
+    """Yield an environment like ``ros_env``'s, one domain for all the tests of a module."""
+    env = _ros_environment()
+    with pytest.MonkeyPatch.context() as patch:
+        for key in _SHARED_KEYS:
+            patch.setenv(key, env[key])
+        yield env
 
 
 @pytest.fixture

@@ -193,7 +193,7 @@ def test_live_retuning_checks_and_reset(node_processes, probe):
     result, = probe.set_parameters(Parameter('kv', value=0.0))
     assert not result.successful and 'kv must be a finite number > 0' in result.reason
     result, = probe.set_parameters(Parameter('lambda', value=[15.0, 10.0]))
-    assert not result.successful and 'order' in result.reason, result.reason
+    assert not result.successful and 'lambda must have 1 value' in result.reason, result.reason
     result = probe.set_atomically(Parameter('kv', value=50.0), Parameter('g_l', value=-1.0))
     assert not result.successful
     assert probe.get('kv') == 40.0, 'a refused set changed kv'

@@ -26,12 +26,13 @@ Executor. rclpy's ``EventsExecutor`` runs the lockstep loop about three times fa
 
 import array
 import os
+import re
 import signal
 import struct
 import sys
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from adaptive_rbf_control.config import ConfigError, read_sections
+from adaptive_rbf_control.config import check_parameter_files, ConfigError, read_sections
 from adaptive_rbf_control.parameters import ParameterSpec
 from builtin_interfaces.msg import Time
 import numpy as np
@@ -373,7 +374,9 @@ def run(node_factory: Callable[[], Node], name: str,
     ----------
     node_factory : callable
         Builds the node (called after ``rclpy.init``). A ``ConfigError`` or ``ValueError``
-        from it is printed as ``<name>: <message>`` and gives status 1, without a traceback.
+        from it is printed as ``<name>: <message>`` and gives status 1, without a traceback;
+        so is a ``--params-file`` that cannot be read or parsed
+        (:func:`adaptive_rbf_control.config.check_parameter_files`, before ``rclpy.init``).
     name : str
         The executable's name, put in front of an error.
     args : list of str, optional
@@ -386,7 +389,15 @@ def run(node_factory: Callable[[], Node], name: str,
 
     """
     stop = _StopRequest()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        check_parameter_files(sys.argv if args is None else args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except ConfigError as error:
+        print('%s: %s' % (name, error), file=sys.stderr)
+        return 1
+    except RuntimeError as error:  # rcl's RCLError: a command line rcl refuses
+        print('%s: %s' % (name, re.sub(r', at \S+:\d+', '', str(error))), file=sys.stderr)
+        return 1
     node = None
     try:
         try:

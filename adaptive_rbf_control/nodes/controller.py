@@ -12,8 +12,9 @@ Topics (relative names, so a namespace or a remap moves the whole loop):
 - publishes ``effort`` (sensor_msgs/JointState: name = the plant's inputs, effort = u, stamped
   with the stamp of the state it was computed from), ``controller/internals``
   (sensor_msgs/JointState: name = the law's internals (e, r, u1, u2, f_hat, g_hat, weight
-  norms, ...) then ``dt``, ``compute_time``, ``missed_ticks``, ``late_ticks``; position = their
-  values) every tick, and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz;
+  norms, ...) then ``dt``, ``compute_time``, ``missed_ticks``, ``late_ticks``,
+  ``rejected_messages``; position = their values) every tick, and ``/diagnostics``
+  (diagnostic_msgs/DiagnosticArray) at 1 Hz and at once when the watchdog trips or clears;
 - service ``~/reset_adaptation`` (std_srvs/Trigger): the initial weights, at the next tick.
 
 Every gain is a parameter named after the paper's symbol (``kv``, ``lambda``, ``F``, ``G``,
@@ -47,10 +48,27 @@ reason (what is wrong and what is allowed) and changes nothing. Accepted gains a
 the live controller at the start of the next tick, all together. The LQR's gain is designed
 once, at start, so its parameters are all fixed while it runs.
 
-A state or reference that the law refuses (NaN/Inf: ``NonFiniteInput``) or that does not fit
-the plant is counted (``rejected_ticks`` in the diagnostics) and answered with the safe effort,
-0 clipped into the effort limits; the weights stay as they were. The same safe effort is
-published when the node stops.
+Faults. A ``state`` or ``reference`` message is checked before any of it is used
+(:mod:`adaptive_rbf_control.guards`): the plant's joint (output) names in order, one value per
+joint (output and derivative the law needs), no NaN or Inf, a stamp no further than
+``stamp_tolerance_s`` ahead of the node's clock and not behind the last accepted one. A
+refused message is counted (``rejected_states``, ``rejected_references`` in the diagnostics,
+``rejected_messages`` in the internals), logged (at most once a second) and dropped: the tick
+uses the last valid one, so nothing of it reaches the weights or the effort. A tick the law
+itself refuses (``NonFiniteInput``, e.g. g(x) = 0) is counted in ``rejected_ticks`` and
+answered with the safe effort; the weights stay as they were.
+
+The safe effort (``safe_effort``) is zero (0 clipped into the effort limits) or hold (the last
+effort computed). With no valid state or reference for ``state_timeout_s`` (wall time, since
+the last valid one arrived) the watchdog trips: in wall time every tick publishes the safe
+effort instead of computing (``trigger: state``: a steady timer does, at twice the timeout's
+rate), so the weights are frozen; the episode is logged once and reported on
+``/diagnostics`` (ERROR). When valid input comes again the loop resumes at once, the first
+tick with the nominal dt. With ``use_sim_time`` nothing is published: a simulator in lockstep
+integrates nothing without an effort, and a safe effort would be taken as the answer to its
+pending step; the stall is only reported (WARN). A trip also forgets the last accepted stamps
+and the held reference, so a simulator restarted from t = 0 is followed. The safe effort is
+published once more when the node stops.
 
 """
 
@@ -59,9 +77,9 @@ import math
 import struct
 import sys
 import time
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
-from adaptive_rbf_control import factory, parameters
+from adaptive_rbf_control import factory, guards, parameters
 from adaptive_rbf_control.config import ConfigError
 from adaptive_rbf_control.nodes import common
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -75,8 +93,11 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 #: Appended to the law's internal names in ``controller/internals``.
-LOOP_INTERNALS = ('dt', 'compute_time', 'missed_ticks', 'late_ticks')
+LOOP_INTERNALS = ('dt', 'compute_time', 'missed_ticks', 'late_ticks', 'rejected_messages')
 DIAGNOSTICS_PERIOD_S = 1.0
+#: Refusals are logged at most this often: rclpy's logger costs about 0.5 ms a call (it
+#: inspects the caller's frame), even when its own throttle then drops the message.
+REFUSAL_LOG_PERIOD_S = 1.0
 # How long the final safe effort may take to be acknowledged before the node goes.
 FINAL_EFFORT_ACK_S = 0.5
 
@@ -86,11 +107,16 @@ def _plain(value):
     return list(value) if isinstance(value, array.array) else value
 
 
-def safe_effort(values: dict, n_inputs: int) -> np.ndarray:
-    """Return the effort published when no law output is available: 0 within the limits."""
+def effort_limits(values: dict, n_inputs: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Return the effort limits of the parameters, one per input."""
     low = np.broadcast_to(np.asarray(values['effort_min'], dtype=float), (n_inputs,))
     high = np.broadcast_to(np.asarray(values['effort_max'], dtype=float), (n_inputs,))
-    return np.clip(np.zeros(n_inputs), low, high)
+    return low, high
+
+
+def safe_effort(values: dict, n_inputs: int) -> np.ndarray:
+    """Return the zero safe effort: 0 within the limits."""
+    return np.clip(np.zeros(n_inputs), *effort_limits(values, n_inputs))
 
 
 class ControllerNode(Node):
@@ -122,16 +148,38 @@ class ControllerNode(Node):
             spare = None if values['law'] == 'lqr' else factory.make_controller(values, plant)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
+        period_ns = factory.period_ns(values['rate_hz'])
+        timeout_ns = round(values['state_timeout_s'] * common.NS_PER_S)
+        if timeout_ns < 2 * period_ns:
+            raise ConfigError('%s: state_timeout_s: must be at least 2 periods of rate_hz = %g '
+                              'Hz, %g s (got %g)' % (
+                                  sources.where('state_timeout_s'), values['rate_hz'],
+                                  2 * period_ns / common.NS_PER_S, values['state_timeout_s']))
         self._values = values
         self._plant = plant
         self._controller = controller
         self._spare = spare
         self._controller_input = factory.controller_input(values, plant)
-        self._period_ns = factory.period_ns(values['rate_hz'])
+        self._period_ns = period_ns
         self._trigger = values['trigger']
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self._n_outputs = plant.n_outputs
         self._safe = safe_effort(values, plant.n_inputs)
+        # hold: the last effort computed, kept apart from the published bytes' view.
+        self._hold = values['safe_effort'] == 'hold'
+        self._held = self._safe.copy()
+        self._state_check = guards.JointStateCheck(plant.joint_names)
+        # Reference columns the law needs: y_d^(0..order) (the PID uses y_d and y_d').
+        self._reference_check = guards.TrajectoryCheck(plant.output_names,
+                                                       getattr(controller, 'order', 1) + 1)
+        tolerance_ns = round(values['stamp_tolerance_s'] * common.NS_PER_S)
+        self._state_stamps = guards.StampCheck(tolerance_ns)
+        self._reference_stamps = guards.StampCheck(tolerance_ns)
+        self._watchdogs = {'state': guards.Watchdog(timeout_ns),
+                           'reference': guards.Watchdog(timeout_ns)}
+        self._rejected_messages = {'state': 0, 'reference': 0}
+        self._last_rejection = ''
+        self._refusal_logged = -math.inf
 
         names = tuple(controller.internal_names)
         self._n_internals = len(names)
@@ -142,7 +190,7 @@ class ControllerNode(Node):
         self._internals_out = common.joint_state_serialized(
             names + LOOP_INTERNALS, position=len(names) + len(LOOP_INTERNALS))
         self._internals = self._internals_out.views[0]
-        # Where dt, compute_time, missed_ticks and late_ticks sit in the serialized bytes.
+        # Where the loop internals (dt, compute_time, ...) sit in the serialized bytes.
         self._loop_offset = self._internals_out.offsets[0] + 8 * len(names)
         self._references = {}  # order -> preallocated (m, order + 1) reference array
 
@@ -161,7 +209,7 @@ class ControllerNode(Node):
         self._rejected = 0
         self._compute_sum = 0.0
         self._compute_max = 0.0
-        self._last_report = (time.monotonic(), 0, 0, 0)
+        self._last_report = (time.monotonic(), 0, 0, 0, 0)
 
         self._effort_pub = self.create_publisher(JointState, 'effort', common.PUBLISHER_QOS)
         self._internals_pub = self.create_publisher(JointState, 'controller/internals',
@@ -178,12 +226,34 @@ class ControllerNode(Node):
                               clock=None if self._sim_time else common.steady_clock())
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
                           clock=common.steady_clock())
+        # A tick of a wall-time timer checks the watchdog itself; otherwise nothing ticks
+        # while the input is missing, so a steady timer does.
+        if self._trigger != 'timer' or self._sim_time:
+            self.create_timer(timeout_ns / 2 / common.NS_PER_S, self._watch,
+                              clock=common.steady_clock())
+        # The first log call of a process takes about 50 ms (rclpy's caller lookup fills
+        # inspect's caches): made here, not when the watchdog trips.
+        self.get_logger().info('%s on %s, trigger %s at %g Hz; watchdog %g s, safe effort %s' % (
+            values['law'], plant.name, self._trigger, values['rate_hz'],
+            values['state_timeout_s'], values['safe_effort']))
 
     # ------------------------------------------------------------------ hot path
+    def _clock_ns(self) -> int:
+        """Return the node's clock (ROS time: system time, or /clock) in nanoseconds."""
+        return self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
+
     def _on_state(self, msg: JointState) -> None:
-        self._state_msg = msg
         stamp = msg.header.stamp
-        self._state_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+        stamp_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+        problem = (self._state_check.problem(msg.name, msg.position, msg.velocity)
+                   or self._state_stamps.problem(stamp_ns, self._clock_ns()))
+        if problem is not None:
+            self._refuse('state', problem)
+            return
+        self._state_stamps.accept(stamp_ns)
+        self._fed('state')
+        self._state_msg = msg
+        self._state_ns = stamp_ns
         if self._trigger != 'state':
             return
         if self._state_ns == self._computed_ns:
@@ -194,9 +264,17 @@ class ControllerNode(Node):
             self._compute_on_state(time.perf_counter_ns())
 
     def _on_reference(self, msg: JointTrajectory) -> None:
-        self._reference_msg = msg
         stamp = msg.header.stamp
-        self._reference_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+        stamp_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+        problem = (self._reference_check.problem(msg.joint_names, msg.points)
+                   or self._reference_stamps.problem(stamp_ns, self._clock_ns()))
+        if problem is not None:
+            self._refuse('reference', problem)
+            return
+        self._reference_stamps.accept(stamp_ns)
+        self._fed('reference')
+        self._reference_msg = msg
+        self._reference_ns = stamp_ns
         if (self._trigger == 'state' and self._state_msg is not None
                 and self._state_ns != self._computed_ns
                 and self._reference_ns >= self._state_ns):
@@ -213,6 +291,8 @@ class ControllerNode(Node):
     def _on_timer(self) -> None:
         """Tick on the timer: the latest state and reference, t counted from the first tick."""
         started_ns = time.perf_counter_ns()
+        if self._watch():
+            return
         if self._state_msg is None or self._reference_msg is None:
             return
         if self._sim_time:
@@ -249,7 +329,9 @@ class ControllerNode(Node):
         """
         if self._pending_gains is not None:
             self._controller.set_gains(self._pending_gains)
-            self._safe = safe_effort(self._values, self._plant.n_inputs)
+            low, high = effort_limits(self._values, self._plant.n_inputs)
+            self._safe = np.clip(np.zeros(self._plant.n_inputs), low, high)
+            np.clip(self._held, low, high, out=self._held)
             self._pending_gains = None
         if self._pending_reset:
             self._controller.reset()
@@ -262,13 +344,16 @@ class ControllerNode(Node):
             result = self._controller.step(t, dt, self._controller_input(measured), reference)
             self._effort[:] = result.effort
             self._internals[:n] = result.internals
+            if self._hold:
+                self._held[:] = result.effort
         except ValueError as error:  # NonFiniteInput, or a message that does not fit
             self._reject(error)
         self._effort_out.copy_stamp(state.header.stamp)
         self._effort_out.publish(self._effort_pub)
         compute_s = (time.perf_counter_ns() - started_ns) / common.NS_PER_S
-        struct.pack_into('<4d', self._internals_out.buffer, self._loop_offset, dt, compute_s,
-                         self._missed, self._late)
+        rejected = self._rejected_messages
+        struct.pack_into('<5d', self._internals_out.buffer, self._loop_offset, dt, compute_s,
+                         self._missed, self._late, rejected['state'] + rejected['reference'])
         self._internals_out.copy_stamp(state.header.stamp)
         self._internals_out.publish(self._internals_pub)
         self._compute_sum += compute_s
@@ -294,7 +379,6 @@ class ControllerNode(Node):
         reference = self._references.get(order)
         if reference is None:
             reference = self._references[order] = np.empty((self._n_outputs, order + 1))
-            self._check_reference(msg)
         if not shift_ns:
             for k in range(order + 1):
                 reference[:, k] = fields[k]
@@ -312,17 +396,78 @@ class ControllerNode(Node):
             reference[:, k] = moved
         return reference
 
-    def _check_reference(self, msg: JointTrajectory) -> None:
-        if list(msg.joint_names) != list(self._plant.output_names):
-            self.get_logger().warning('reference joint_names %s are not the outputs %s of %s' % (
-                list(msg.joint_names), list(self._plant.output_names), self._plant.name))
-
     def _reject(self, error: ValueError) -> None:
         self._rejected += 1
-        self._effort[:] = self._safe
+        self._effort[:] = self._fallback()
         self._internals[:self._n_internals] = math.nan
-        self.get_logger().error('tick refused, safe effort sent: %s' % error,
-                                throttle_duration_sec=1.0)
+        self._log_refusal('tick refused, safe effort sent: %s' % error)
+
+    # ------------------------------------------------------------------ faults
+    def _fallback(self) -> np.ndarray:
+        """Return the safe effort: 0 within the limits, or (hold) the last one computed."""
+        return self._held if self._hold else self._safe
+
+    def _refuse(self, topic: str, problem: str) -> None:
+        """Count and log a refused message; it is dropped (see the module notes)."""
+        self._rejected_messages[topic] += 1
+        self._last_rejection = '%s: %s' % (topic, problem)
+        self._log_refusal('%s refused: %s' % (topic, problem))
+
+    def _log_refusal(self, text: str) -> None:
+        """Log a refusal, at most once per REFUSAL_LOG_PERIOD_S (a flood must not slow us)."""
+        now = time.monotonic()
+        if now - self._refusal_logged >= REFUSAL_LOG_PERIOD_S:
+            self._refusal_logged = now
+            refused = self._rejected + sum(self._rejected_messages.values())
+            self.get_logger().warning('%s (%d refused so far)' % (text, refused))
+
+    def _fed(self, topic: str) -> None:
+        """Feed the topic's watchdog; say so when that ends an episode."""
+        episode_ns = self._watchdogs[topic].feed(time.monotonic_ns())
+        if episode_ns is not None:
+            self.get_logger().info('valid %s again after %.3f s without: control resumes' % (
+                topic, episode_ns / common.NS_PER_S))
+            self._publish_diagnostics(periodic=False)
+
+    def _watch(self) -> bool:
+        """Check the watchdogs; while an input is stale publish the safe effort (wall time)."""
+        now_ns = time.monotonic_ns()
+        tripped = [topic for topic, watchdog in self._watchdogs.items()
+                   if watchdog.check(now_ns)]
+        stale = any(watchdog.tripped for watchdog in self._watchdogs.values())
+        if stale and not self._sim_time:
+            self._publish_safe()
+        for topic in tripped:  # after the safe effort is out: reporting takes longer
+            self._trip(topic)
+        return stale
+
+    def _trip(self, topic: str) -> None:
+        """Start a stale episode of ``topic``: forget what belonged to the old time base."""
+        timeout_s = self._watchdogs[topic].timeout_ns / common.NS_PER_S
+        if self._sim_time:
+            action = 'waiting (simulated time: nothing is integrated without an effort)'
+        else:
+            action = 'publishing the safe effort (%s) and freezing adaptation' % (
+                self._values['safe_effort'])
+        self.get_logger().warning('no valid %s for %g s: %s until one comes' % (
+            topic, timeout_s, action))
+        if topic == 'state':
+            self._state_stamps.restart()
+        else:
+            self._reference_stamps.restart()
+            self._reference_msg = None
+            self._reference_ns = -1
+        # The next tick's dt is the nominal period, not the length of the outage.
+        self._computed_ns = None
+        self._previous_ns = None
+        self._publish_diagnostics(periodic=False)
+
+    def _publish_safe(self) -> None:
+        """Publish the safe effort, stamped with the last valid state's stamp."""
+        self._effort[:] = self._fallback()
+        if self._state_msg is not None:
+            self._effort_out.copy_stamp(self._state_msg.header.stamp)
+        self._effort_out.publish(self._effort_pub)
 
     # ------------------------------------------------------------------ parameters, services
     def _on_set_parameters(self, changes: List[Parameter]) -> SetParametersResult:
@@ -355,16 +500,35 @@ class ControllerNode(Node):
         return response
 
     # ------------------------------------------------------------------ diagnostics, stop
-    def _publish_diagnostics(self) -> None:
+    def _publish_diagnostics(self, periodic: bool = True) -> None:
+        """
+        Publish the loop's status: the watchdogs, refusals, rates.
+
+        The 1 Hz timer's reports (``periodic``) close the window the rates and compute times
+        are taken over; a report of an event (the watchdog tripping or clearing) leaves it open.
+        """
         now = time.monotonic()
-        then, ticks, missed, rejected = self._last_report
+        then, ticks, missed, rejected, refused = self._last_report
         elapsed = max(now - then, 1e-9)
         new_ticks = self._ticks - ticks
+        refused_now = sum(self._rejected_messages.values())
         status = DiagnosticStatus(name='%s: control loop' % self.get_name(),
                                   hardware_id=self._plant.name)
         status.level = DiagnosticStatus.OK
         status.message = 'running'
-        if self._state_msg is None or self._reference_msg is None:
+        now_ns = time.monotonic_ns()
+        stale = [topic for topic, watchdog in self._watchdogs.items() if watchdog.tripped]
+        if stale:
+            silence = max(self._watchdogs[topic].age_s(now_ns) for topic in stale)
+            if self._sim_time:
+                status.level = DiagnosticStatus.WARN
+                status.message = 'no valid %s for %.3f s: waiting' % (
+                    ' or '.join(stale), silence)
+            else:
+                status.level = DiagnosticStatus.ERROR
+                status.message = 'no valid %s for %.3f s: safe effort (%s), adaptation ' \
+                    'frozen' % (' or '.join(stale), silence, self._values['safe_effort'])
+        elif self._state_msg is None or self._reference_msg is None:
             status.level = DiagnosticStatus.WARN
             status.message = 'waiting for %s' % ' and '.join(
                 name for name, msg in (('state', self._state_msg),
@@ -373,6 +537,10 @@ class ControllerNode(Node):
             status.level = DiagnosticStatus.ERROR
             status.message = '%d ticks refused (non-finite or malformed input)' % (
                 self._rejected - rejected)
+        elif refused_now > refused:
+            status.level = DiagnosticStatus.WARN
+            status.message = '%d messages refused (last: %s)' % (
+                refused_now - refused, self._last_rejection)
         elif self._missed > missed:
             status.level = DiagnosticStatus.WARN
             status.message = '%d ticks missed' % (self._missed - missed)
@@ -386,6 +554,13 @@ class ControllerNode(Node):
             ('nominal_rate_hz', '%g' % self._values['rate_hz']),
             ('ticks', str(self._ticks)), ('missed_ticks', str(self._missed)),
             ('late_ticks', str(self._late)), ('rejected_ticks', str(self._rejected)),
+            ('rejected_states', str(self._rejected_messages['state'])),
+            ('rejected_references', str(self._rejected_messages['reference'])),
+            ('last_rejection', self._last_rejection),
+            ('state_timeouts', str(self._watchdogs['state'].episodes)),
+            ('reference_timeouts', str(self._watchdogs['reference'].episodes)),
+            ('since_state_s', '%.6f' % self._watchdogs['state'].age_s(now_ns)),
+            ('since_reference_s', '%.6f' % self._watchdogs['reference'].age_s(now_ns)),
             ('state_age_s', '%.6f' % age),
             ('compute_time_mean_s', '%.3e' % (self._compute_sum / new_ticks if new_ticks
                                               else 0.0)),
@@ -397,16 +572,14 @@ class ControllerNode(Node):
         message = DiagnosticArray(status=[status])
         message.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(message)
-        self._last_report = (now, self._ticks, self._missed, self._rejected)
-        self._compute_sum = 0.0
-        self._compute_max = 0.0
+        if periodic:
+            self._last_report = (now, self._ticks, self._missed, self._rejected, refused_now)
+            self._compute_sum = 0.0
+            self._compute_max = 0.0
 
     def finish(self) -> None:
-        """Publish the safe effort (0 within the limits) once more before the node goes."""
-        self._effort[:] = self._safe
-        if self._state_msg is not None:
-            self._effort_out.copy_stamp(self._state_msg.header.stamp)
-        self._effort_out.publish(self._effort_pub)
+        """Publish the safe effort once more before the node goes."""
+        self._publish_safe()
         self._effort_pub.wait_for_all_acked(Duration(seconds=FINAL_EFFORT_ACK_S))
 
 

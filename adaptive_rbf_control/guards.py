@@ -1,0 +1,210 @@
+"""
+The checks a node makes on what it receives, and its watchdog (ROS-free).
+
+A message of the loop is refused before any of it is used when it is not what the receiver
+expects: names other than the plant's, the wrong number of values, a NaN or an infinity, or
+(state and reference) a stamp ahead of the receiver's clock or behind the one accepted before.
+The refused message is counted and dropped; the receiver goes on with the last valid one, and
+its watchdog (:class:`Watchdog`) trips if no valid one comes for too long.
+
+The checks take plain sequences (a message's ``name`` list and its float64 arrays), so they
+are tested without ROS; each ``problem`` returns None for a valid message or a one-line reason
+saying what is wrong and what is expected. They run on every message, so what can be is worked
+out once, at construction (a few microseconds a message).
+"""
+
+import math
+from typing import Optional, Sequence
+
+NS_PER_S = 1_000_000_000
+
+
+def _finite(values: Sequence[float]) -> bool:
+    return all(map(math.isfinite, values))
+
+
+class JointStateCheck:
+    """
+    Check a ``state`` JointState: the plant's joints in order, one position and velocity each.
+
+    Parameters
+    ----------
+    joints : sequence of str
+        The plant's joint names, in order.
+
+    """
+
+    def __init__(self, joints: Sequence[str]) -> None:
+        self._joints = list(joints)
+
+    def problem(self, names: Sequence[str], position: Sequence[float],
+                velocity: Sequence[float]) -> Optional[str]:
+        """Return why the message's ``name``, ``position``, ``velocity`` cannot be used."""
+        if list(names) != self._joints:
+            return 'state names %s are not the joints %s' % (list(names), self._joints)
+        count = len(self._joints)
+        if len(position) != count or len(velocity) != count:
+            return 'state must have %d positions and %d velocities (got %d and %d)' % (
+                count, count, len(position), len(velocity))
+        if not (_finite(position) and _finite(velocity)):
+            return 'state has NaN or Inf values: position %s, velocity %s' % (
+                list(position), list(velocity))
+        return None
+
+
+class EffortCheck:
+    """Check an ``effort`` JointState: the plant's inputs in order, one value each."""
+
+    def __init__(self, inputs: Sequence[str]) -> None:
+        self._inputs = list(inputs)
+
+    def problem(self, names: Sequence[str], effort: Sequence[float]) -> Optional[str]:
+        """Return why the message's ``name`` and ``effort`` cannot be applied, or None."""
+        if list(names) != self._inputs:
+            return 'effort names %s are not the inputs %s' % (list(names), self._inputs)
+        if len(effort) != len(self._inputs):
+            return 'effort must have %d values (got %d)' % (len(self._inputs), len(effort))
+        if not _finite(effort):
+            return 'effort has NaN or Inf values: %s' % list(effort)
+        return None
+
+
+class TrajectoryCheck:
+    """
+    Check a ``reference`` JointTrajectory: y_d and the derivatives the law needs.
+
+    Parameters
+    ----------
+    outputs : sequence of str
+        The plant's output names: the message's joint_names, in order.
+    min_columns : int
+        How many derivatives (y_d included) the law needs.
+
+    Notes
+    -----
+    Exactly one point: positions = y_d, velocities = y_d', accelerations = y_d'', effort =
+    y_d''' (JointTrajectoryPoint has no jerk field), each with one value per output, from y_d
+    up to at least ``min_columns`` fields, and the fields above the highest one empty.
+
+    """
+
+    def __init__(self, outputs: Sequence[str], min_columns: int) -> None:
+        self._outputs = list(outputs)
+        self._min_columns = min_columns
+        count = len(self._outputs)
+        # The field lengths allowed, (m, m, m, 0) and so on: one set lookup per message.
+        self._shapes = {(count,) * filled + (0,) * (4 - filled)
+                        for filled in range(min_columns, 5)}
+
+    def problem(self, joint_names: Sequence[str], points: Sequence) -> Optional[str]:
+        """Return why the message's ``joint_names`` and ``points`` cannot be used, or None."""
+        if list(joint_names) != self._outputs:
+            return 'reference joint_names %s are not the outputs %s' % (
+                list(joint_names), self._outputs)
+        if len(points) != 1:
+            return ('reference must have exactly one point (y_d and its derivatives at the '
+                    'stamp) (got %d)' % len(points))
+        point = points[0]
+        fields = (point.positions, point.velocities, point.accelerations, point.effort)
+        lengths = tuple(map(len, fields))
+        if lengths not in self._shapes:
+            return ('reference must give y_d and its first %d derivatives, %d values each, in '
+                    'positions, velocities, accelerations, effort, with higher fields empty '
+                    '(got lengths %s)' % (self._min_columns - 1, len(self._outputs),
+                                          list(lengths)))
+        if not all(map(_finite, fields)):
+            return 'reference has NaN or Inf values: %s' % [list(f) for f in fields if f]
+        return None
+
+
+class StampCheck:
+    """
+    Refuse a stamp ahead of the clock by more than a tolerance, or behind the last accepted.
+
+    Parameters
+    ----------
+    tolerance_ns : int
+        How far ahead of the receiver's clock a stamp may be (clock offsets between hosts,
+        ``/clock`` arriving after the state it stamps).
+
+    Notes
+    -----
+    A stamp equal to the last is accepted: a lockstep simulator publishes a pending step
+    again. :meth:`restart` forgets the last stamp, for a new time base (a simulator that
+    restarted from t = 0); the nodes call it when their watchdog trips, so a stamp accepted by
+    mistake far ahead cannot lock out the real ones for longer than the watchdog's timeout.
+
+    """
+
+    def __init__(self, tolerance_ns: int) -> None:
+        self.tolerance_ns = int(tolerance_ns)
+        self.last_ns: Optional[int] = None
+
+    def problem(self, stamp_ns: int, now_ns: int) -> Optional[str]:
+        """Return why ``stamp_ns`` is refused at clock time ``now_ns``, or None."""
+        if stamp_ns > now_ns + self.tolerance_ns:
+            return 'stamped %.6f s ahead of the clock (at most %g s allowed)' % (
+                (stamp_ns - now_ns) / NS_PER_S, self.tolerance_ns / NS_PER_S)
+        if self.last_ns is not None and stamp_ns < self.last_ns:
+            return 'stamped %.6f s before the previous message (stamps must not go back)' % (
+                (self.last_ns - stamp_ns) / NS_PER_S)
+        return None
+
+    def accept(self, stamp_ns: int) -> None:
+        """Record ``stamp_ns`` as the last accepted stamp."""
+        self.last_ns = stamp_ns
+
+    def restart(self) -> None:
+        """Accept any stamp next (within the tolerance ahead)."""
+        self.last_ns = None
+
+
+class Watchdog:
+    """
+    Trip when nothing valid has been fed for ``timeout_ns``; count the episodes.
+
+    Times are a monotonic clock's integer nanoseconds, passed in by the caller. The watchdog
+    is armed by the first :meth:`feed`: before that there is nothing to go stale.
+
+    Attributes
+    ----------
+    tripped : bool
+        True from :meth:`check` seeing the timeout until the next :meth:`feed`.
+    episodes : int
+        How many times it has tripped.
+    tripped_ns : int or None
+        When the current or last episode began (the last feed plus the timeout).
+
+    """
+
+    def __init__(self, timeout_ns: int) -> None:
+        self.timeout_ns = int(timeout_ns)
+        self.last_fed_ns: Optional[int] = None
+        self.tripped = False
+        self.episodes = 0
+        self.tripped_ns: Optional[int] = None
+
+    def feed(self, now_ns: int) -> Optional[int]:
+        """Record a valid input; return the length (ns) of the episode it ends, else None."""
+        self.last_fed_ns = now_ns
+        if not self.tripped:
+            return None
+        self.tripped = False
+        return now_ns - self.tripped_ns
+
+    def check(self, now_ns: int) -> bool:
+        """Return True exactly when this call finds the timeout newly passed."""
+        if self.tripped or self.last_fed_ns is None:
+            return False
+        if now_ns - self.last_fed_ns <= self.timeout_ns:
+            return False
+        self.tripped = True
+        self.episodes += 1
+        self.tripped_ns = self.last_fed_ns + self.timeout_ns
+        return True
+
+    def age_s(self, now_ns: int) -> float:
+        """Return the time since the last feed (s), infinite before the first."""
+        if self.last_fed_ns is None:
+            return math.inf
+        return (now_ns - self.last_fed_ns) / NS_PER_S
