@@ -323,19 +323,6 @@ def format_summary(summary: dict) -> str:
     ])
 
 
-class _Stop:
-    """SIGINT/SIGTERM of the runner: stop the run early, still stopping the nodes cleanly."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, self._handle)
-
-    def _handle(self, signum, frame) -> None:
-        del signum, frame
-        self.requested = True
-
-
 class ScenarioRun:
     """The processes and the watcher of one run (see :func:`run`)."""
 
@@ -354,7 +341,7 @@ class ScenarioRun:
         self.duration_s = duration_s
         self.processes: List[NodeProcess] = []
         self.recorder: Optional[NodeProcess] = None
-        self.stop = _Stop()
+        self.stop = common.StopRequest()
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         plant = factory.make_plant(scenario.plant)

@@ -16,7 +16,6 @@ duration or timeout.
 """
 
 import argparse
-import signal
 import sys
 import time
 from typing import List, Optional
@@ -27,19 +26,6 @@ import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-
-
-class _Stop:
-    """SIGINT/SIGTERM only set a flag; the spin loop sees it within one spin timeout."""
-
-    def __init__(self) -> None:
-        self.requested = False
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, self._handle)
-
-    def _handle(self, signum, frame) -> None:
-        del signum, frame
-        self.requested = True
 
 
 class BareTimer(Node):
@@ -67,7 +53,7 @@ class BareEcho(Node):
                                  common.LATEST_QOS)
 
 
-def _spin(node: Node, stop: _Stop, until) -> None:
+def _spin(node: Node, stop: common.StopRequest, until) -> None:
     executor = common.make_executor()
     executor.add_node(node)
     while not stop.requested and rclpy.ok() and not until():
@@ -83,7 +69,7 @@ def main(argv: Optional[List[str]] = None) -> int:
     parser.add_argument('--out', default=None, help='timer: .npy file of the tick times')
     parser.add_argument('--timeout', type=float, default=60.0, help='echo: longest run (s)')
     args = parser.parse_args(argv)
-    stop = _Stop()
+    stop = common.StopRequest()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         if args.kind == 'timer':

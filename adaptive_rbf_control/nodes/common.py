@@ -352,8 +352,8 @@ def make_executor(context: Optional[Context] = None):
     return SingleThreadedExecutor(context=context)
 
 
-class _StopRequest:
-    """SIGINT and SIGTERM handlers that only record the request."""
+class StopRequest:
+    """SIGINT and SIGTERM handlers that only record the request (``requested``)."""
 
     def __init__(self) -> None:
         self.requested = False
@@ -388,7 +388,7 @@ def run(node_factory: Callable[[], Node], name: str,
     still publish (the controller's final safe effort).
 
     """
-    stop = _StopRequest()
+    stop = StopRequest()
     try:
         check_parameter_files(sys.argv if args is None else args)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
