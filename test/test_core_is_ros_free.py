@@ -1,0 +1,30 @@
+"""The control core and the plant models import numpy and scipy only, never rclpy."""
+
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CORE = ('adaptive_rbf_control.rbf', 'adaptive_rbf_control.filtered_error',
+        'adaptive_rbf_control.laws', 'adaptive_rbf_control.baselines',
+        'adaptive_rbf_control.references', 'adaptive_rbf_control.metrics',
+        'adaptive_rbf_control.parameters', 'adaptive_rbf_control.config',
+        'adaptive_rbf_control.factory', 'adaptive_rbf_control.offline',
+        'adaptive_rbf_control.guards', 'adaptive_rbf_control.recording',
+        'adaptive_rbf_control.figures', 'adaptive_rbf_control.paper',
+        'adaptive_rbf_control.replay', 'plant_sims', 'plant_sims.integrator',
+        'plant_sims.disturbances', 'plant_sims.benchmark', 'plant_sims.mems',
+        'plant_sims.two_link')
+
+
+@pytest.mark.parametrize('module', CORE)
+def test_importing_does_not_import_rclpy(module):
+    """Each in a fresh interpreter, so no other test's imports count."""
+    code = 'import sys, %s; print(sorted(m for m in sys.modules if m.startswith("rclpy")))' % (
+        module)
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            cwd=ROOT, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == '[]', '%s imports %s' % (module, result.stdout)
