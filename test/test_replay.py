@@ -177,7 +177,8 @@ def test_play_reproduces_order_and_timing(tmp_path, ros_env, rclpy_context):
     """
     Played messages arrive in the recorded order and with the recorded timing.
 
-    Tolerance: each within 25 ms of its recorded time relative to the first, median 3 ms.
+    Tolerance: each within 25 ms of its recorded time, median 3 ms, after removing the one
+    constant offset of the run (the first message's own delivery delay is not play's timing).
     """
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -217,7 +218,8 @@ def test_play_reproduces_order_and_timing(tmp_path, ros_env, rclpy_context):
     assert [(t, d) for t, d, _ in received] == [(t, d) for t, d, _ in recorded]
     played = np.array([at - received[0][2] for _, _, at in received])
     wanted = np.array([(log - recorded[0][2]) * 1e-9 for _, _, log in recorded])
-    deviation = np.abs(played - wanted)
+    offset = played - wanted
+    deviation = np.abs(offset - np.median(offset))
     assert np.median(deviation) < 0.003 and deviation.max() < 0.025, deviation
 
 
