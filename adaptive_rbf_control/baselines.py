@@ -143,7 +143,6 @@ class PIDController:
         self._effort = np.empty(m)
         self.internal_names = (_indexed('e', m) + _indexed('e_dot', m)
                                + _indexed('integral', m) + _indexed('u_unsat', m))
-        self._internals = np.zeros(4 * m)
         self._install(gains)
 
     def _install(self, gains: PIDGains) -> None:
@@ -212,7 +211,7 @@ class PIDController:
         Returns
         -------
         StepResult
-            Effort (m,) and internals (arrays reused between calls).
+            Effort (m,) (an array reused between calls) and internals.
 
         Raises
         ------
@@ -253,8 +252,7 @@ class PIDController:
         integral = [n + i for n, i in zip(new, integral)]
         self._integral[:] = integral
         self._effort[:] = effort
-        self._internals[:] = e + e_dot + integral + u_unsat
-        return StepResult(self._effort, self._internals)
+        return StepResult(self._effort, tuple(e + e_dot + integral + u_unsat))
 
 
 @dataclass(frozen=True)
@@ -468,7 +466,6 @@ class LQRController:
         self._low_list, self._high_list = self._low.tolist(), self._high.tolist()
         self._effort = np.empty(m)
         self.internal_names = _indexed('e', n_outputs) + _indexed('u_unsat', m)
-        self._internals = np.zeros(n_outputs + m)
 
     def _check_map(self, reference_map: Sequence, n_states: int) -> list:
         entries = list(reference_map)
@@ -554,7 +551,7 @@ class LQRController:
         Returns
         -------
         StepResult
-            Effort (m,) and internals (arrays reused between calls).
+            Effort (m,) (an array reused between calls) and internals.
 
         Raises
         ------
@@ -574,8 +571,8 @@ class LQRController:
                    for u_eq, row in zip(self._u_eq_list, self._gain_rows)]
         self._effort[:] = [min(max(u, low), high)
                            for u, low, high in zip(u_unsat, self._low_list, self._high_list)]
-        self._internals[:] = [-deviation[j] for j in self._output_list] + u_unsat
-        return StepResult(self._effort, self._internals)
+        return StepResult(self._effort,
+                          tuple([-deviation[j] for j in self._output_list] + u_unsat))
 
 
 def linearise(func: Callable[[np.ndarray, np.ndarray], np.ndarray], x_eq: np.ndarray,

@@ -5,7 +5,12 @@ The paper (Fig. 1, Fig. 2) uses RBF networks without giving their form or widths
 uses Gaussians with isotropic, per-neuron or per-dimension widths, optionally normalised.
 """
 
+import operator
+
 import numpy as np
+
+# Normalised basis: below this sum of the exponentials the shifted form is used (see Notes).
+_SMALLEST_TOTAL = 1e-200
 
 
 class RBFNetwork:
@@ -30,10 +35,13 @@ class RBFNetwork:
     x_k / sigma_k), the exponent is a_i (|x|^2 - 2 c_i.x + |c_i|^2), and it is computed as one
     matrix-vector product of the precomputed rows (-2 a_i c_i, a_i, a_i |c_i|^2) with
     (x, |x|^2, 1): one product, one clip and one exp per call (numpy's per-call overhead, about
-    1 us here, dominates for tens of neurons; benchmarks/core.py measures it), and no loop over
-    neurons. Rounding can make the exponent slightly positive (a negative squared distance); it
-    is clipped at 0. The normalised form subtracts the largest exponent before exp, so it stays
-    defined (a partition of unity) far from every centre, where all phi_i underflow.
+    0.5 us here, dominates for tens of neurons; benchmarks/core.py measures it), and no loop
+    over neurons. Rounding can make the exponent slightly positive (a negative squared
+    distance); it is clipped at 0. The normalised form divides by the sum, taken as a product
+    with ones (a numpy reduction costs twice a product); rounding above 0 is harmless there.
+    Far from every centre, where the exponentials' sum falls below 1e-200 and all phi_i would
+    underflow, it subtracts the largest exponent before exp, so phi stays defined (a partition
+    of unity) everywhere.
 
     """
 
@@ -88,11 +96,16 @@ class RBFNetwork:
         self._rows[:, n_inputs] = coefficient
         self._rows[:, n_inputs + 1] = coefficient * centre_norms
         self._scale_list = scale.tolist()
+        self._unit_scale = bool((scale == 1.0).all())
+        self._scale_squared = (scale * scale).tolist()
         # (x, |x / sigma|^2, 1), its head a view that receives x.
         self._augmented = np.ones(n_inputs + 2)
         self._head = self._augmented[:n_inputs]
         self._phi = np.empty(n_neurons)
-        self._zeros = np.zeros(n_neurons)  # the clip's bound: an array is quicker than 0.0
+        # The clip's bound and the normalisation's factor: arrays are quicker than floats.
+        self._zeros = np.zeros(n_neurons)
+        self._ones = np.ones(n_neurons)
+        self._factor = np.zeros(())
         self._shape = (n_inputs,)
 
     @classmethod
@@ -210,20 +223,29 @@ class RBFNetwork:
             raise ValueError(f'x must have shape ({self.n_inputs},) or (B, {self.n_inputs}) '
                              f'(got {x.shape})')
         phi = self._phi if out is None else out
-        squared = 0.0
-        for value, scale in zip(x.tolist(), self._scale_list):
-            value *= scale
-            squared += value * value
+        values = x.tolist()
         self._head[...] = x
-        self._augmented[-2] = squared
-        np.dot(self._rows, self._augmented, out=phi)
-        np.minimum(phi, self._zeros, out=phi)
+        if self._unit_scale:
+            self._augmented[-2] = sum(map(operator.mul, values, values))
+        else:
+            self._augmented[-2] = sum(map(operator.mul, map(operator.mul, values, values),
+                                          self._scale_squared))
+        # The ndarray method: numpy.dot pays a dispatch on top.
+        self._rows.dot(self._augmented, out=phi)
         if self._normalised:
-            # The reductions themselves: ndarray.max() and .sum() go through Python wrappers.
+            np.exp(phi, out=phi)
+            total = phi.dot(self._ones)
+            if total > _SMALLEST_TOTAL:
+                self._factor[()] = 1.0 / total
+                np.multiply(phi, self._factor, out=phi)
+                return phi
+            # Far from every centre all phi_i underflow: shift by the largest exponent.
+            self._rows.dot(self._augmented, out=phi)
             np.subtract(phi, np.maximum.reduce(phi), out=phi)
             np.exp(phi, out=phi)
             np.divide(phi, np.add.reduce(phi), out=phi)
         else:
+            np.minimum(phi, self._zeros, out=phi)
             np.exp(phi, out=phi)
         return phi
 

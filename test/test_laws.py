@@ -6,7 +6,7 @@ import math
 from adaptive_rbf_control.laws import (
     NonFiniteInput, Theorem1Controller, Theorem1Gains, Theorem2Controller, Theorem2Gains,
     Theorem3Controller, Theorem3Gains)
-from adaptive_rbf_control.laws.common import sliding_switch
+from adaptive_rbf_control.laws.common import NetworkWeights, sliding_switch
 from adaptive_rbf_control.rbf import RBFNetwork
 from adaptive_rbf_control.references import SineReference
 import numpy as np
@@ -446,6 +446,75 @@ def test_non_finite_input_leaves_weights_unchanged(law, bad):
     for old, new in zip(before, weights_of(controller)):
         np.testing.assert_array_equal(old, new)
     assert isinstance(NonFiniteInput('x'), ValueError)
+
+
+def test_theorem2_refused_step_undoes_the_floor_correction():
+    # P starts below g_l, so discrete_safe raises g^(x) before u1; u1 then overflows (a huge
+    # y_d''), and the step must leave P as it was, not as the correction left it.
+    network_f, network_g, _, _, gains = theorem2_setup()
+    controller = Theorem2Controller(gains, network_f, network_g,
+                                    initial_weights_g=np.full(network_g.n_neurons, 0.5))
+    before = weights_of(controller)
+    state, reference = good_inputs('theorem2')
+    reference = reference.copy()
+    reference[0, 2] = 1e308
+    with pytest.raises(NonFiniteInput):
+        controller.step(0.0, 0.01, state, reference)
+    for old, new in zip(before, weights_of(controller)):
+        np.testing.assert_array_equal(old, new)
+
+
+@pytest.mark.parametrize('outputs', [None, 3])
+@pytest.mark.parametrize('gain, leak', [(2.0, 0.0), (2.0, 0.3), ('vector', 0.0)])
+def test_network_weights_step_is_the_update_law(outputs, gain, leak):
+    # W' = -F (phi s^T + c (W - W0)) by forward Euler, on every path (scaled phi, whole W).
+    network = RBFNetwork.random(20, [-1.0, -1.0], [1.0, 1.0], 0.6, seed=4)
+    rng = np.random.default_rng(4)
+    shape = (20,) if outputs is None else (20, outputs)
+    initial = rng.normal(size=shape)
+    weights = NetworkWeights(network, initial)
+    diagonal = rng.uniform(1.0, 3.0, 20) if gain == 'vector' else np.full(20, gain)
+    weights.set_gain(diagonal)
+    expected = initial.copy()
+    for k in range(50):
+        x = rng.uniform(-1.0, 1.0, 2)
+        products = weights.evaluate(x)
+        phi = network.basis(x).copy()
+        np.testing.assert_allclose(products[:-1], phi @ expected, rtol=1e-12, atol=1e-12)
+        assert products[-1] == pytest.approx(phi @ phi, rel=1e-12)
+        signal = rng.normal() if outputs is None else rng.normal(size=outputs)
+        norm = weights.update(signal if outputs is None else signal.tolist(), leak, 0.01,
+                              products)
+        scale = diagonal if outputs is None else diagonal[:, np.newaxis]
+        expected = expected - 0.01 * scale * (np.multiply.outer(phi, signal)
+                                              + leak * (expected - initial))
+        np.testing.assert_allclose(weights.weights, expected, rtol=1e-12, atol=1e-12)
+        assert norm == pytest.approx(np.linalg.norm(expected), rel=1e-12)
+
+
+def test_carried_weight_norm_stays_the_norm_of_the_weights():
+    # The paper's law carries |W| from step to step (no product per tick): after many steps
+    # it must still be the norm of the weights, to rounding.
+    network, _, _, input_gain, gains = theorem1_setup(2)
+    controller = Theorem1Controller(gains, network, input_gain)
+    rng = np.random.default_rng(8)
+    for k in range(20000):
+        state = rng.uniform(-1.5, 1.5, 2)
+        result = controller.step(0.001 * k, 0.001, state, np.array([[0.5, 0.0, 0.0]]))
+    norm = dict(zip(controller.internal_names, result.internals))['weight_norm_f']
+    assert norm == pytest.approx(np.linalg.norm(controller.weights), rel=1e-10)
+
+
+def test_network_weights_refuse_a_non_finite_step_and_keep_w():
+    network = RBFNetwork.random(10, [-1.0], [1.0], 0.5, seed=1)
+    weights = NetworkWeights(network, np.ones(10))
+    weights.set_gain(np.full(10, 1.0))
+    products = weights.evaluate(np.array([0.2]))
+    for signal in (math.inf, math.nan, 1e300):
+        with pytest.raises(NonFiniteInput):
+            weights.propose(signal, 0.0, 1.0, products)
+        np.testing.assert_array_equal(weights.weights, np.ones(10))
+    assert weights.norm == pytest.approx(math.sqrt(10.0))
 
 
 @pytest.mark.parametrize('law', LAWS)

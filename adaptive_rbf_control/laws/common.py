@@ -2,13 +2,16 @@
 Pieces shared by the adaptive laws and the baselines.
 
 The step result, the `NonFiniteInput` error, validation of gains, effort limits, the sliding
-switch of Theorem 2 and the (optionally robust) gradient step of the weight update laws.
+switch of Theorem 2 and the network weights with the (optionally robust) gradient step of the
+weight update laws (`NetworkWeights`).
 """
 
 from dataclasses import dataclass
 import math
+import operator
 from typing import Sequence
 
+from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
 #: Accepted values of the gains field ``robust_modification``.
@@ -17,6 +20,9 @@ ROBUST_MODIFICATIONS = ('none', 'sigma', 'e_modification')
 SLIDING_SWITCHES = ('sign', 'saturation', 'tanh')
 # Arrays up to this size are checked entry by entry (quicker than a numpy reduction).
 _FEW = 8
+_FLOAT = np.dtype(float)
+# NetworkWeights.propose's pending step when it is the whole new W, not a scale of phi.
+_WHOLE = object()
 
 
 @dataclass
@@ -28,18 +34,19 @@ class StepResult:
     ----------
     effort : numpy.ndarray
         The effort to apply, shape (n_inputs,), already clipped into the effort limits.
-    internals : numpy.ndarray
+    internals : tuple of float
         Values aligned with the controller's ``internal_names``.
 
     Notes
     -----
-    Both arrays belong to the controller and are overwritten by its next ``step``; copy them
-    to keep them.
+    The effort array belongs to the controller and is overwritten by its next ``step``: copy
+    it to keep it. The internals are a new tuple each step; storing them (a row of an array,
+    a message's bytes) is the caller's, which spares the law a conversion it may not need.
 
     """
 
     effort: np.ndarray
-    internals: np.ndarray
+    internals: tuple
 
 
 class NonFiniteInput(ValueError):
@@ -275,69 +282,179 @@ def leakage(kind: str, sigma: float, r_norm: float) -> float:
     return 0.0
 
 
-def adaptation_step(weights: np.ndarray, basis: np.ndarray, signal: float | np.ndarray,
-                    gain: float | np.ndarray, leak: float, anchor: np.ndarray, dt: float,
-                    out: np.ndarray, scratch: np.ndarray) -> np.ndarray:
+class NetworkWeights:
     """
-    One forward Euler step of W' = -F (phi s^T + c (W - W0)), written into ``out``.
+    The output weights W of one RBF network and one forward Euler step of their update law.
 
     Parameters
     ----------
-    weights : numpy.ndarray
-        Current weights, (N,) or (N, n).
-    basis : numpy.ndarray
-        Basis phi(x), (N,).
-    signal : float or numpy.ndarray
-        The factor multiplying phi: r (Theorem 1, (12)), u1 r (Theorem 2, (25)) or r (n,)
-        (Theorem 3, (41)).
-    gain : float or numpy.ndarray
-        The adaptation gain F (or G): a float when F = F I (see `uniform_gain`), else its
-        diagonal shaped to broadcast against ``weights``: (N,) for vector weights, (N, 1) for
-        matrix weights.
-    leak : float
-        Robust modification coefficient c (see `leakage`); 0 gives the paper's law.
-    anchor : numpy.ndarray
-        W0, the weights the leakage pulls towards (the initial weights).
-    dt : float
-        Step (s).
-    out, scratch : numpy.ndarray
-        Preallocated arrays of the weights' shape; ``out`` receives the new weights (it must
-        not be ``weights`` itself).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``out``.
+    network : RBFNetwork
+        The network whose output W^T phi(x) the weights make.
+    initial : numpy.ndarray
+        W(0), shape (N,) (one output) or (N, k) (k outputs); also the anchor W0 that a robust
+        modification leaks towards.
 
     Notes
     -----
-    With c = 0 this is (12), (24)/(25) or (41). sigma-modification uses c = sigma and
-    e-modification c = sigma |r| (Ioannou; Narendra and Annaswamy); leaking towards the initial
-    weights rather than 0 keeps g^ of Theorem 2 near its chosen P(0) > g_l, and is the textbook
-    form when W0 = 0.
+    The update is W' = -F (phi s^T + c (W - W0)): (12), (24)/(25) or (41) with c = 0, and
+    sigma- or e-modification otherwise (see `leakage`); s is the signal multiplying phi.
+
+    W is kept transposed, (k, N), and stacked above a row that receives phi(x): one
+    matrix-vector product of the stack with phi gives W^T phi and |phi|^2 together
+    (`evaluate`). For the paper's law with F = F I (c = 0, one adaptation gain), one step is
+    W <- W + phi a^T with a = -dt F s, so the squared Frobenius norm after it is
+
+        |W + phi a^T|^2 = |W|^2 + 2 a . (W^T phi) + |a|^2 |phi|^2
+
+    known from numbers already computed, before W is touched: `propose` checks the step
+    finite (a non-finite entry makes the sum of squares non-finite) and `commit` applies it in
+    place, so a refused step changes nothing and a tick costs one product and one scaled
+    addition, the floor of the law. The norm is carried from step to step this way; its
+    rounding error grows by a few units in the last place per step (relative 1e-10 after
+    10^6 steps) and `reset` or any other change of W (`changed`) recomputes it exactly.
+    Otherwise (a gain per neuron, or leakage) the new W is computed whole into a spare array
+    and its norm exactly.
 
     """
-    if leak != 0.0:
-        np.multiply.outer(basis, signal, out=scratch)
-        np.subtract(weights, anchor, out=out)
-        out *= leak
-        out += scratch
-        out *= gain
-        out *= -dt
-    elif isinstance(gain, float):
-        # The paper's law with F = F I: one scaled copy of phi, then the sum (numpy's per-call
-        # overhead, not arithmetic, is what a 30-neuron step costs).
-        scale = signal * (-dt * gain)
-        if out.ndim == 1:
-            np.multiply(basis, scale, out=out)
+
+    def __init__(self, network: RBFNetwork, initial: np.ndarray) -> None:
+        size = network.n_neurons
+        self._network = network
+        self._shape = initial.shape
+        self._rows = 1 if initial.ndim == 1 else initial.shape[1]
+        self._initial = np.array(initial.reshape(size, self._rows).T)
+        self._stack = np.zeros((self._rows + 1, size))
+        self._weights = self._stack[:self._rows]
+        #: phi(x) of the last `evaluate` (a row of the stack).
+        self.basis = self._stack[self._rows]
+        self._weights[...] = self._initial
+        self._spare = np.empty((self._rows, size))
+        self._scratch = np.empty((self._rows, size))
+        self._scratch_row = self._scratch[0]
+        self._step = np.zeros(())
+        self._gain: float | np.ndarray = 1.0
+        self._squared = _squared_norm(self._weights)
+        self._pending: float | list | None = None
+        self._proposed = self._squared
+        self._phi_squared = 0.0
+
+    def set_gain(self, gain: np.ndarray) -> None:
+        """Use the adaptation gain F: its diagonal, shape (N,), entries > 0."""
+        first = float(gain[0])
+        self._gain = first if bool((gain == first).all()) else gain[np.newaxis, :].copy()
+
+    @property
+    def weights(self) -> np.ndarray:
+        """W in its own shape, (N,) or (N, k) (a copy)."""
+        return self._weights.T.reshape(self._shape).copy()
+
+    @property
+    def rows(self) -> np.ndarray:
+        """W^T, shape (k, N) (the live array: a change must be followed by `changed`)."""
+        return self._weights
+
+    @property
+    def norm(self) -> float:
+        """Frobenius norm |W|."""
+        return math.sqrt(max(self._squared, 0.0))
+
+    def reset(self) -> None:
+        """Restore W(0)."""
+        self._weights[...] = self._initial
+        self.changed()
+
+    def changed(self) -> None:
+        """Recompute the norm after W was changed in place (a projection)."""
+        self._squared = _squared_norm(self._weights)
+
+    def evaluate(self, x: np.ndarray) -> list[float]:
+        """Evaluate phi(x) into `basis`; return W^T phi(x) (k entries) then |phi(x)|^2."""
+        self._network.basis(x, out=self.basis)
+        return self._stack.dot(self.basis).tolist()
+
+    def propose(self, signal: float | Sequence[float], leak: float, dt: float,
+                products: Sequence[float]) -> float:
+        """
+        Prepare one step of the update law over dt; return the norm of W after it.
+
+        Parameters
+        ----------
+        signal : float or sequence of float
+            s, one entry per output (a float for one output).
+        leak : float
+            The robust modification's coefficient c (0: the paper's law).
+        dt : float
+            Step (s).
+        products : sequence of float
+            What `evaluate` returned at the state of this step.
+
+        Raises
+        ------
+        NonFiniteInput
+            If the step is not finite (or its squared norm overflows, |W| > 1e154); W is
+            unchanged and nothing is pending.
+
+        """
+        self._pending = None
+        phi_squared = self._phi_squared = products[-1]
+        if leak == 0.0 and type(self._gain) is float:
+            scale = -dt * self._gain
+            if self._rows == 1:
+                step = scale * signal
+                squared = self._squared + step * (2.0 * products[0] + step * phi_squared)
+            else:
+                step = [scale * value for value in signal]
+                squared = self._squared + sum(
+                    a * (2.0 * output + a * phi_squared) for a, output in zip(step, products))
         else:
-            np.multiply.outer(basis, scale, out=out)
-    else:
-        np.multiply.outer(basis, signal, out=out)
-        out *= gain
-        out *= -dt
-    out += weights
-    return out
+            step = _WHOLE
+            delta = self._scratch
+            np.multiply.outer(np.reshape(signal, self._rows), self.basis, out=delta)
+            if leak != 0.0:
+                np.subtract(self._weights, self._initial, out=self._spare)
+                self._spare *= leak
+                delta += self._spare
+            delta *= self._gain
+            delta *= -dt
+            np.add(self._weights, delta, out=self._spare)
+            squared = _squared_norm(self._spare)
+        if not math.isfinite(squared):
+            raise NonFiniteInput('the weight update is not finite; weights left unchanged')
+        self._pending, self._proposed = step, squared
+        return math.sqrt(max(squared, 0.0))
+
+    def update(self, signal: float | Sequence[float], leak: float, dt: float,
+               products: Sequence[float]) -> float:
+        """`propose` and `commit` in one: take the step; return the norm of W after it."""
+        weight_norm = self.propose(signal, leak, dt, products)
+        self.commit()
+        return weight_norm
+
+    def output_change(self) -> float:
+        """Return how much the pending step changes W^T phi(x) (one output)."""
+        if self._pending is _WHOLE:
+            return float(self._spare[0].dot(self.basis) - self._weights[0].dot(self.basis))
+        return self._pending * self._phi_squared
+
+    def commit(self) -> None:
+        """Apply the step `propose` prepared."""
+        step, self._pending = self._pending, None
+        if step is _WHOLE:
+            self._weights[...] = self._spare
+        elif self._rows == 1:
+            self._step[()] = step  # a 0-d array multiplies quicker than a float
+            np.multiply(self.basis, self._step, out=self._scratch_row)
+            np.add(self._weights, self._scratch, out=self._weights)
+        else:
+            np.multiply.outer(step, self.basis, out=self._scratch)
+            np.add(self._weights, self._scratch, out=self._weights)
+        self._squared = self._proposed
+
+
+def _squared_norm(array: np.ndarray) -> float:
+    """Return the sum of squares of a contiguous array (inf or NaN if an entry is not)."""
+    flat = array.reshape(-1)
+    return float(flat.dot(flat))
 
 
 def all_finite(array: np.ndarray) -> bool:
@@ -352,26 +469,6 @@ def all_finite(array: np.ndarray) -> bool:
     if flat.size <= _FEW:
         return all(map(math.isfinite, flat.tolist()))
     return math.isfinite(flat.dot(flat)) or bool(np.isfinite(flat).all())
-
-
-def finite_norm(array: np.ndarray) -> float:
-    """
-    Return the Euclidean (Frobenius) norm of ``array``, or NaN if an entry is not finite.
-
-    One product gives both the norm that the internals report and the finiteness test of a
-    weight update (see `all_finite`).
-    """
-    flat = array if array.ndim == 1 else array.reshape(-1)
-    squared = float(flat.dot(flat))
-    if not math.isfinite(squared) and not np.isfinite(flat).all():
-        return math.nan
-    return math.sqrt(squared)
-
-
-def uniform_gain(gain: np.ndarray) -> float | np.ndarray:
-    """Return a diagonal gain as a float when all its entries are equal, else unchanged."""
-    first = float(gain.reshape(-1)[0])
-    return first if bool((gain == first).all()) else gain
 
 
 def clip_effort(effort: np.ndarray, low: np.ndarray, high: np.ndarray,
@@ -437,43 +534,61 @@ def as_reference(value: object, n_outputs: int, min_columns: int) -> np.ndarray:
     return used
 
 
-def state_values(name: str, value: object, size: int) -> tuple[np.ndarray, list[float]]:
+def tracking_errors(state: object, reference: object, order: int
+                    ) -> tuple[np.ndarray, list[float], list[float]]:
     """
-    Return a 1-D state as a float array of ``size`` and as Python floats, checked finite.
+    Return x, y_d^(0..n) and the errors e^(k) = y_d^(k) - x_(k+1) of a SISO law, checked finite.
 
-    The floats serve the scalar arithmetic of the SISO laws, which costs less on Python floats
-    than one numpy call does for a few entries.
+    Parameters
+    ----------
+    state : array_like, shape (n,)
+        x = (x1, ..., xn).
+    reference : array_like, shape (1, >= n + 1) or (>= n + 1,)
+        y_d^(0..n) (columns beyond n are ignored).
+    order : int
+        n.
+
+    Returns
+    -------
+    x : numpy.ndarray
+        The state as a float array (``state`` itself when it is one).
+    reference : list of float
+        y_d^(0..n).
+    errors : list of float
+        e^(0..n-1).
 
     Raises
     ------
     ValueError
-        If the shape is wrong.
+        If a shape is wrong (a programming error, not a bad sample).
     NonFiniteInput
-        If any entry is NaN or infinite.
+        If an entry is NaN or infinite, or an error overflows.
+
+    Notes
+    -----
+    The arithmetic of n errors costs less on Python floats than one numpy call. A NaN or an
+    infinite entry of x or y_d makes an error or y_d^(n) non-finite, and so their sum, so one
+    test of the sum clears every entry; only a sample that fails it pays for finding the entry
+    at fault, for the message.
 
     """
-    array = np.asarray(value, dtype=float)
-    if array.shape != (size,):
-        raise ValueError(f'{name} must have shape {(size,)} (got {array.shape})')
-    values = array.tolist()
-    if not all(map(math.isfinite, values)):
-        raise NonFiniteInput(f'{name} has NaN or Inf entries: {array}')
-    return array, values
-
-
-def reference_row(value: object, min_columns: int) -> list[float]:
-    """
-    Return y_d^(0..min_columns-1) of a one-output reference as Python floats, checked finite.
-
-    Takes the shapes `as_reference` takes for one output, (1, k) or (k,) with k >= min_columns.
-    """
-    array = np.asarray(value, dtype=float)
-    if array.ndim == 2 and array.shape[0] == 1 and array.shape[1] >= min_columns:
-        row = array[0, :min_columns].tolist()
-        if not all(map(math.isfinite, row)):
-            raise NonFiniteInput(f'reference has NaN or Inf entries: {array[:, :min_columns]}')
-        return row
-    return as_reference(array, 1, min_columns)[0].tolist()
+    if type(state) is np.ndarray and state.dtype == _FLOAT and state.shape == (order,):
+        x = state
+    else:
+        x = np.asarray(state, dtype=float)
+        if x.shape != (order,):
+            raise ValueError(f'state must have shape {(order,)} (got {x.shape})')
+    shape = reference.shape if type(reference) is np.ndarray else ()
+    if len(shape) == 2 and shape[0] == 1 and shape[1] > order:
+        desired = reference.tolist()[0][:order + 1]
+    else:
+        desired = as_reference(np.asarray(reference, dtype=float), 1, order + 1)[0].tolist()
+    errors = list(map(operator.sub, desired, x.tolist()))
+    if not math.isfinite(sum(errors) + desired[order]):
+        as_state('state', x, (order,))
+        as_reference(np.array([desired]), 1, order + 1)
+        raise NonFiniteInput(f'the tracking errors {errors} overflow')
+    return x, desired, errors
 
 
 def checked_weights(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:

@@ -7,9 +7,9 @@ from typing import Callable, Sequence
 
 from adaptive_rbf_control.filtered_error import check_hurwitz, FilteredError
 from adaptive_rbf_control.laws.common import (
-    adaptation_step, check_dt, checked_weights, diagonal, effort_limits, error_names,
-    finite_norm, leakage, limit_arrays, NonFiniteInput, positive_number, reference_row,
-    scalar_or_vector, state_values, StepResult, uniform_gain, validate_robust)
+    check_dt, checked_weights, diagonal, effort_limits, error_names, leakage, limit_arrays,
+    NetworkWeights, NonFiniteInput, positive_number, scalar_or_vector,
+    StepResult, tracking_errors, validate_robust)
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
@@ -119,17 +119,11 @@ class Theorem1Controller:
                              f'relative degree {self._order} plant has {self._order}')
         self._network = network
         self._input_gain = input_gain
-        size = network.n_neurons
-        self._initial = checked_weights('initial_weights', initial_weights, (size,))
-        self._weights = self._initial.copy()
-        self._new_weights = np.empty(size)
-        self._scratch = np.empty(size)
-        self._phi = np.empty(size)
-        self._e = np.empty(self._order)
+        self._weights = NetworkWeights(network, checked_weights(
+            'initial_weights', initial_weights, (network.n_neurons,)))
         self._effort = np.empty(1)
         self.internal_names = error_names(self._order) + (
             'r', 'u1', 'u2', 'f_hat', 'g_hat', 'weight_norm_f', 'weight_norm_g')
-        self._internals = np.zeros(len(self.internal_names))
         self._install(gains)
 
     def _install(self, gains: Theorem1Gains) -> None:
@@ -138,8 +132,7 @@ class Theorem1Controller:
             raise ValueError(f'the order cannot change via set_gains (controller built for '
                              f'n = {self._order}, gains have n = {gains.order}); build a new '
                              'controller')
-        gain = uniform_gain(diagonal('adaptation_gain', gains.adaptation_gain,
-                                     self._network.n_neurons))
+        gain = diagonal('adaptation_gain', gains.adaptation_gain, self._network.n_neurons)
         low, high = limit_arrays(gains.effort_min, gains.effort_max, 1)
         error = FilteredError(gains.lambdas)
         # r of (2) and the lambda term of (3) are linear in e: their coefficients, read from
@@ -148,8 +141,9 @@ class Theorem1Controller:
         unit = np.eye(self._order)
         filter_row = tuple(error.filtered(row) for row in unit)
         feedforward_row = tuple(error.feedforward(row) for row in unit)
-        self._gains, self._gain, self._low, self._high, self._error = (
-            gains, gain, float(low[0]), float(high[0]), error)
+        self._gains, self._low, self._high, self._error = (
+            gains, float(low[0]), float(high[0]), error)
+        self._weights.set_gain(gain)
         self._filter_row, self._feedforward_row = filter_row, feedforward_row
 
     @property
@@ -174,12 +168,12 @@ class Theorem1Controller:
 
     def reset(self) -> None:
         """Restore the initial weights."""
-        self._weights[...] = self._initial
+        self._weights.reset()
 
     @property
     def weights(self) -> np.ndarray:
         """W, shape (N,) (a copy)."""
-        return self._weights.copy()
+        return self._weights.weights
 
     weights_f = weights
 
@@ -212,7 +206,8 @@ class Theorem1Controller:
         Returns
         -------
         StepResult
-            Effort (1,) clipped into the limits, and internals (arrays reused between calls).
+            Effort (1,) clipped into the limits (an array reused between calls), and
+            internals.
 
         Raises
         ------
@@ -223,28 +218,21 @@ class Theorem1Controller:
         """
         dt = check_dt(dt)
         n = self._order
-        x, values = state_values('state', state, n)
-        ref = reference_row(reference, n + 1)
-        e = [y - v for y, v in zip(ref, values)]
+        x, ref, e = tracking_errors(state, reference, n)
         r = sum(map(operator.mul, self._filter_row, e))
-        phi = self._network.basis(x, out=self._phi)
-        f_hat = float(self._weights.dot(phi))
+        weights = self._weights
+        products = weights.evaluate(x)  # f^ = W^T phi, |phi|^2
+        f_hat = products[0]
         g = _known_gain(self._input_gain(x))
         u = (-f_hat + self._gains.kv * r + sum(map(operator.mul, self._feedforward_row, e))
              + ref[n]) / g
         if not math.isfinite(u):
             raise NonFiniteInput(f'effort u = {u} is not finite (f_hat = {f_hat}, g = {g})')
         leak = leakage(self._gains.robust_modification, self._gains.sigma, abs(r))
-        new = adaptation_step(self._weights, phi, r, self._gain, leak, self._initial, dt,
-                              self._new_weights, self._scratch)
-        weight_norm = finite_norm(new)
-        if math.isnan(weight_norm):
-            raise NonFiniteInput('the weight update is not finite; weights left unchanged')
-        self._weights, self._new_weights = new, self._weights
+        weight_norm = weights.update(r, leak, dt, products)  # (12)
         self._effort[0] = min(max(u, self._low), self._high)
         e += (r, u, 0.0, f_hat, g, weight_norm, 0.0)
-        self._internals[:] = e
-        return StepResult(self._effort, self._internals)
+        return StepResult(self._effort, tuple(e))
 
 
 def _known_gain(value: object) -> float:

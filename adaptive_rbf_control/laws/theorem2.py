@@ -7,9 +7,9 @@ from typing import Sequence
 
 from adaptive_rbf_control.filtered_error import check_hurwitz, FilteredError
 from adaptive_rbf_control.laws.common import (
-    adaptation_step, check_dt, checked_weights, choice, diagonal, effort_limits, error_names,
-    finite_norm, leakage, limit_arrays, NonFiniteInput, positive_number, reference_row,
-    scalar_or_vector, sliding_switch, state_values, StepResult, uniform_gain, validate_robust,
+    check_dt, checked_weights, choice, diagonal, effort_limits, error_names, leakage,
+    limit_arrays, NetworkWeights, NonFiniteInput, positive_number,
+    scalar_or_vector, sliding_switch, StepResult, tracking_errors, validate_robust,
     validate_switch)
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
@@ -192,17 +192,15 @@ class Theorem2Controller:
                                  f'(the paper needs g^(0) > g_l) (got {value})')
             coverage = float(network_g.basis(network_g.centres).sum(axis=1).mean())
             self._initial_g = np.full(size_g, value / coverage)
-        self._weights_f = self._initial_f.copy()
-        self._weights_g = self._initial_g.copy()
-        self._new_f, self._scratch_f, self._phi = (np.empty(size_f) for _ in range(3))
-        self._work_g, self._new_g, self._scratch_g, self._psi = (
-            np.empty(size_g) for _ in range(4))
-        self._e = np.empty(self._order)
+        self._weights_f = NetworkWeights(network_f, self._initial_f)
+        self._weights_g = NetworkWeights(network_g, self._initial_g)
+        # P before a correction that a later failure of the same step must undo.
+        self._saved_g = np.empty(size_g)
+        self._scratch_g = np.empty(size_g)
         self._effort = np.empty(1)
         self.internal_names = error_names(self._order) + (
             'r', 'u1', 'u2', 'f_hat', 'g_hat', 'weight_norm_f', 'weight_norm_g',
             'projection_active')
-        self._internals = np.zeros(len(self.internal_names))
         self._install(gains)
 
     def _install(self, gains: Theorem2Gains) -> None:
@@ -211,10 +209,10 @@ class Theorem2Controller:
             raise ValueError(f'the order cannot change via set_gains (controller built for '
                              f'n = {self._order}, gains have n = {gains.order}); build a new '
                              'controller')
-        gain_f = uniform_gain(diagonal('adaptation_gain_f', gains.adaptation_gain_f,
-                                       self._network_f.n_neurons))
-        gain_g = uniform_gain(diagonal('adaptation_gain_g', gains.adaptation_gain_g,
-                                       self._network_g.n_neurons))
+        gain_f = diagonal('adaptation_gain_f', gains.adaptation_gain_f,
+                          self._network_f.n_neurons)
+        gain_g = diagonal('adaptation_gain_g', gains.adaptation_gain_g,
+                          self._network_g.n_neurons)
         low, high = limit_arrays(gains.effort_min, gains.effort_max, 1)
         error = FilteredError(gains.lambdas)
         # r of (2) and the lambda term of (17) are linear in e: their coefficients, read from
@@ -223,8 +221,10 @@ class Theorem2Controller:
         unit = np.eye(self._order)
         filter_row = tuple(error.filtered(row) for row in unit)
         feedforward_row = tuple(error.feedforward(row) for row in unit)
-        self._gains, self._gain_f, self._gain_g, self._low, self._high, self._error = (
-            gains, gain_f, gain_g, float(low[0]), float(high[0]), error)
+        self._gains, self._low, self._high, self._error = (
+            gains, float(low[0]), float(high[0]), error)
+        self._weights_f.set_gain(gain_f)
+        self._weights_g.set_gain(gain_g)
         self._filter_row, self._feedforward_row = filter_row, feedforward_row
 
     @property
@@ -249,23 +249,23 @@ class Theorem2Controller:
 
     def reset(self) -> None:
         """Restore the initial weights W(0) and P(0)."""
-        self._weights_f[...] = self._initial_f
-        self._weights_g[...] = self._initial_g
+        self._weights_f.reset()
+        self._weights_g.reset()
 
     @property
     def weights(self) -> tuple[np.ndarray, np.ndarray]:
         """(W, P) (copies)."""
-        return self._weights_f.copy(), self._weights_g.copy()
+        return self._weights_f.weights, self._weights_g.weights
 
     @property
     def weights_f(self) -> np.ndarray:
         """W, shape (N_f,) (a copy)."""
-        return self._weights_f.copy()
+        return self._weights_f.weights
 
     @property
     def weights_g(self) -> np.ndarray:
         """P, shape (N_g,) (a copy)."""
-        return self._weights_g.copy()
+        return self._weights_g.weights
 
     @property
     def network_f(self) -> RBFNetwork:
@@ -284,7 +284,7 @@ class Theorem2Controller:
 
     def input_gain_estimate(self, x: np.ndarray) -> float:
         """Return g^(x) = P^T psi(x) with the current weights."""
-        return float(self._network_g.output(self._weights_g, x))
+        return float(self._network_g.output(self._weights_g.weights, x))
 
     def _raise_to_floor(self, p: np.ndarray, psi: np.ndarray, g_lower: float) -> float:
         """Move ``p`` (in place) by the minimum-norm step to p . psi >= g_l; return p . psi."""
@@ -331,7 +331,8 @@ class Theorem2Controller:
         Returns
         -------
         StepResult
-            Effort (1,) clipped into the limits, and internals (arrays reused between calls).
+            Effort (1,) clipped into the limits (an array reused between calls), and
+            internals.
 
         Raises
         ------
@@ -343,56 +344,67 @@ class Theorem2Controller:
         """
         dt = check_dt(dt)
         n = self._order
-        x, values = state_values('state', state, n)
-        ref = reference_row(reference, n + 1)
+        x, ref, e = tracking_errors(state, reference, n)
         gains = self._gains
         g_lower = gains.g_lower
         safe = gains.projection == 'discrete_safe'
-        e = [y - v for y, v in zip(ref, values)]
         r = sum(map(operator.mul, self._filter_row, e))
-        phi = self._network_f.basis(x, out=self._phi)
-        psi = self._network_g.basis(x, out=self._psi)
-        f_hat = float(self._weights_f.dot(phi))
-        # P is changed on a working copy and committed only once the whole step succeeded.
-        p = self._work_g
-        p[...] = self._weights_g
-        g_hat = float(p.dot(psi))
-        active = False
-        if safe and g_hat < g_lower:
-            g_hat = self._raise_to_floor(p, psi, g_lower)
-            active = True
-        if g_hat == 0.0 or not math.isfinite(g_hat):
-            raise NonFiniteInput(f'g^(x) = {g_hat}: u1 of (17) is undefined')
-        u1 = (-f_hat + gains.kv * r + sum(map(operator.mul, self._feedforward_row, e))
-              + ref[n]) / g_hat
-        u2 = abs(g_hat) / g_lower * abs(u1) * sliding_switch(r, gains.sliding_switch,
-                                                             gains.boundary_layer)
-        u = u1 + u2
-        if not math.isfinite(u):
-            raise NonFiniteInput(f'effort u = u1 + u2 = {u1} + {u2} is not finite '
-                                 f'(f_hat = {f_hat}, g_hat = {g_hat})')
-        leak = leakage(gains.robust_modification, gains.sigma, abs(r))
-        new_f = adaptation_step(self._weights_f, phi, r, self._gain_f, leak, self._initial_f,
-                                dt, self._new_f, self._scratch_f)
-        new_g = adaptation_step(p, psi, u1 * r, self._gain_g, leak, self._initial_g, dt,
-                                self._new_g, self._scratch_g)
-        if g_hat < g_lower and float(new_g.dot(psi)) < g_hat:
-            new_g[...] = p  # (26): P' = 0 while g^ < g_l and the update would lower g^
-            active = True
-        if safe and self._network_g.normalised and float(_smallest(new_g)) < g_lower:
-            # g^(x) is a convex combination of P here, so P >= g_l holds g^ >= g_l everywhere.
-            np.maximum(new_g, g_lower, out=new_g)
-            active = True
-        if safe and float(new_g.dot(psi)) < g_lower:
-            self._raise_to_floor(new_g, psi, g_lower)
-            active = True
-        norm_f = finite_norm(new_f)
-        norm_g = finite_norm(new_g)
-        if math.isnan(norm_f) or math.isnan(norm_g):
-            raise NonFiniteInput('the weight update is not finite; weights left unchanged')
-        self._weights_f, self._new_f = new_f, self._weights_f
-        self._weights_g, self._new_g = new_g, self._weights_g
+        weights_f, weights_g = self._weights_f, self._weights_g
+        products_f = weights_f.evaluate(x)  # f^ = W^T phi, |phi|^2
+        products_g = weights_g.evaluate(x)  # g^ = P^T psi, |psi|^2
+        f_hat, g_hat = products_f[0], products_g[0]
+        p, psi = weights_g.rows[0], weights_g.basis
+        # P is saved before it changes and restored if the step then fails, so a refused
+        # step leaves it as it was; W changes last, once nothing can fail.
+        saved = active = False
+        try:
+            if safe:
+                self._saved_g[...] = p
+                saved = True
+                if g_hat < g_lower:
+                    products_g[0] = g_hat = self._raise_to_floor(p, psi, g_lower)
+                    weights_g.changed()
+                    active = True
+            if g_hat == 0.0 or not math.isfinite(g_hat):
+                raise NonFiniteInput(f'g^(x) = {g_hat}: u1 of (17) is undefined')
+            u1 = (-f_hat + gains.kv * r + sum(map(operator.mul, self._feedforward_row, e))
+                  + ref[n]) / g_hat
+            u2 = abs(g_hat) / g_lower * abs(u1) * sliding_switch(r, gains.sliding_switch,
+                                                                 gains.boundary_layer)
+            u = u1 + u2
+            if not math.isfinite(u):
+                raise NonFiniteInput(f'effort u = u1 + u2 = {u1} + {u2} is not finite '
+                                     f'(f_hat = {f_hat}, g_hat = {g_hat})')
+            leak = leakage(gains.robust_modification, gains.sigma, abs(r))
+            norm_f = weights_f.propose(r, leak, dt, products_f)  # (24)
+            norm_g = weights_g.propose(u1 * r, leak, dt, products_g)  # (25)
+            if g_hat < g_lower and weights_g.output_change() < 0.0:
+                norm_g = weights_g.norm  # (26): P' = 0 while g^ < g_l and it would lower g^
+                active = True
+            else:
+                weights_g.commit()
+            if safe and self._project(p, psi, g_lower):
+                weights_g.changed()
+                norm_g = weights_g.norm
+                active = True
+        except NonFiniteInput:
+            if saved:
+                p[...] = self._saved_g
+                weights_g.changed()
+            raise
+        weights_f.commit()
         self._effort[0] = min(max(u, self._low), self._high)
         e += (r, u1, u2, f_hat, g_hat, norm_f, norm_g, float(active))
-        self._internals[:] = e
-        return StepResult(self._effort, self._internals)
+        return StepResult(self._effort, tuple(e))
+
+    def _project(self, p: np.ndarray, psi: np.ndarray, g_lower: float) -> bool:
+        """Hold g^ >= g_l after the update (discrete_safe); return whether P changed."""
+        changed = False
+        if self._network_g.normalised and float(_smallest(p)) < g_lower:
+            # g^(x) is a convex combination of P here, so P >= g_l holds g^ >= g_l everywhere.
+            np.maximum(p, g_lower, out=p)
+            changed = True
+        if float(p.dot(psi)) < g_lower:
+            self._raise_to_floor(p, psi, g_lower)
+            changed = True
+        return changed

@@ -6,9 +6,9 @@ from typing import Callable, Sequence
 
 from adaptive_rbf_control.filtered_error import MimoFilteredError
 from adaptive_rbf_control.laws.common import (
-    adaptation_step, all_finite, as_reference, as_state, check_dt, checked_weights, clip_effort,
-    diagonal, effort_limits, finite_norm, leakage, limit_arrays, NonFiniteInput, norm,
-    scalar_or_vector, StepResult, uniform_gain, validate_robust)
+    all_finite, as_reference, as_state, check_dt, checked_weights, clip_effort, diagonal,
+    effort_limits, leakage, limit_arrays, NetworkWeights, NonFiniteInput, norm,
+    scalar_or_vector, StepResult, validate_robust)
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
@@ -116,13 +116,8 @@ class Theorem3Controller:
         self._n, self._m = n, int(m)
         self._network = network
         self._input_gain = input_gain
-        size = network.n_neurons
-        self._initial = checked_weights('initial_weights', initial_weights, (size, n))
-        self._weights = self._initial.copy()
-        self._new_weights = np.empty((size, n))
-        self._scratch = np.empty((size, n))
-        self._phi = np.empty(size)
-        self._f_hat = np.empty(n)
+        self._weights = NetworkWeights(network, checked_weights(
+            'initial_weights', initial_weights, (network.n_neurons, n)))
         self._bracket = np.empty(n)
         self._effort = np.empty(self._m)
         self._u = np.empty(self._m)
@@ -130,7 +125,6 @@ class Theorem3Controller:
                                + tuple(f'r_{i}' for i in range(1, n + 1))
                                + tuple(f'f_hat_{i}' for i in range(1, n + 1))
                                + ('weight_norm_f',))
-        self._internals = np.zeros(len(self.internal_names))
         self._install(gains)
 
     def _install(self, gains: Theorem3Gains, swapping: bool = False) -> None:
@@ -146,11 +140,11 @@ class Theorem3Controller:
                                  f'n = {n} outputs; {reason}')
         kv = diagonal('kv', gains.kv, n)
         error = MimoFilteredError(diagonal('lambdas', gains.lambdas, n))
-        gain = uniform_gain(diagonal('adaptation_gain', gains.adaptation_gain,
-                                     self._network.n_neurons)[:, np.newaxis])
+        gain = diagonal('adaptation_gain', gains.adaptation_gain, self._network.n_neurons)
         low, high = limit_arrays(gains.effort_min, gains.effort_max, self._m)
-        self._gains, self._kv, self._error, self._gain, self._low, self._high = (
-            gains, kv, error, gain, low, high)
+        self._gains, self._kv, self._error, self._low, self._high = (
+            gains, kv, error, low, high)
+        self._weights.set_gain(gain)
 
     @property
     def gains(self) -> Theorem3Gains:
@@ -174,12 +168,12 @@ class Theorem3Controller:
 
     def reset(self) -> None:
         """Restore the initial weights."""
-        self._weights[...] = self._initial
+        self._weights.reset()
 
     @property
     def weights(self) -> np.ndarray:
         """W, shape (N, n) (a copy)."""
-        return self._weights.copy()
+        return self._weights.weights
 
     weights_f = weights
 
@@ -220,7 +214,8 @@ class Theorem3Controller:
         Returns
         -------
         StepResult
-            Effort (m,) clipped into the limits, and internals (arrays reused between calls).
+            Effort (m,) clipped into the limits (an array reused between calls), and
+            internals.
 
         Raises
         ------
@@ -237,8 +232,8 @@ class Theorem3Controller:
         ref = as_reference(reference, n, 3)
         e, e_dot = self._error.errors(z, ref)
         r = self._error.filtered(e, e_dot)
-        phi = self._network.basis(z, out=self._phi)
-        f_hat = np.dot(phi, self._weights, out=self._f_hat)
+        products = self._weights.evaluate(z)  # f^ = W^T phi (n entries), |phi|^2
+        f_hat = products[:n]
         g = np.asarray(self._input_gain(z), dtype=float)
         if g.shape != (n, self._m):
             raise ValueError(f'input_gain must return shape ({n}, {self._m}) (got {g.shape}); '
@@ -262,19 +257,9 @@ class Theorem3Controller:
             raise NonFiniteInput(f'effort u = {u} is not finite')
         kind = self._gains.robust_modification
         leak = 0.0 if kind == 'none' else leakage(kind, self._gains.sigma, norm(r))
-        new = adaptation_step(self._weights, phi, r, self._gain, leak, self._initial, dt,
-                              self._new_weights, self._scratch)
-        weight_norm = finite_norm(new)
-        if math.isnan(weight_norm):
-            raise NonFiniteInput('the weight update is not finite; weights left unchanged')
-        self._weights, self._new_weights = new, self._weights
+        weight_norm = self._weights.update(r.tolist(), leak, dt, products)  # (41)
         clip_effort(u, self._low, self._high, self._effort)
-        internals = self._internals
-        internals[:n] = e
-        internals[n:2 * n] = r
-        internals[2 * n:3 * n] = f_hat
-        internals[3 * n] = weight_norm
-        return StepResult(self._effort, internals)
+        return StepResult(self._effort, tuple(e.tolist() + r.tolist() + f_hat) + (weight_norm,))
 
 
 def _singular(z: np.ndarray) -> str:
