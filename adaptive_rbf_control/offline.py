@@ -100,37 +100,41 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
     steps = int(round(duration_s * factory.NS_PER_S / nominal_ns))
     report_every = max(1, int(round(progress_every_s * factory.NS_PER_S / nominal_ns)))
 
-    m = plant.n_outputs
     names = tuple(controller.internal_names)
-    t = np.empty(steps)
-    output = np.empty((steps, m))
-    desired = np.empty((steps, m))
-    effort = np.empty((steps, plant.n_inputs))
-    internals = np.empty((steps, len(names)))
-    state = np.empty((steps, plant.n_states))
+    output_index = plant.output_index
+    # Rows kept as Python sequences and made arrays once at the end: a numpy row assignment
+    # per series and tick would cost more than the plant's integration.
+    times, states, outputs, desired, efforts, internals = [], [], [], [], [], []
     previous_ns = None
-    applied = np.zeros(plant.n_inputs)
     for k in range(steps):
         t_ns = simulator.t_ns
-        position, velocity = plant.to_joint_state(simulator.state, applied)
+        # The simulator node publishes simulator.joint_state(); the controller node reads it
+        # back with from_joint_state.
+        position, velocity = simulator.joint_state()
         measured = plant.from_joint_state(position, velocity)
         now = factory.seconds(t_ns)
         sample = reference.sample(now)
         result = controller.step(now, factory.tick_dt(t_ns, previous_ns, nominal_ns),
                                  controller_input(measured), sample)
         previous_ns = t_ns
-        t[k] = now
-        output[k] = plant.output(measured)
-        desired[k] = sample[:, 0]
-        effort[k] = result.effort
-        internals[k] = result.internals
-        state[k] = measured
-        applied = np.array(result.effort, dtype=float)
+        applied = result.effort.tolist()
+        values = measured.tolist()
+        times.append(now)
+        states.append(values)
+        outputs.append([values[i] for i in output_index])
+        desired.append(sample[:, 0].tolist())
+        efforts.append(applied)
+        internals.append(result.internals)
         simulator.advance(applied)
         if progress is not None and (k + 1) % report_every == 0:
             progress(factory.seconds(simulator.t_ns))
-    return RunResult(scenario=scenario.name, law=scenario.controller['law'], t=t,
-                     output=output, reference=desired, effort=effort, internals=internals,
+    t, output, reference_values, effort, internal_values, state = (
+        np.array(rows, dtype=float).reshape(steps, width) for rows, width in (
+            (times, 1), (outputs, plant.n_outputs), (desired, plant.n_outputs),
+            (efforts, plant.n_inputs), (internals, len(names)), (states, plant.n_states)))
+    return RunResult(scenario=scenario.name, law=scenario.controller['law'], t=t[:, 0],
+                     output=output, reference=reference_values, effort=effort,
+                     internals=internal_values,
                      internal_names=names, state=state, output_names=tuple(plant.output_names),
                      state_names=tuple(plant.state_names))
 

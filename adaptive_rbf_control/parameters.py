@@ -252,7 +252,7 @@ REFERENCE = (
 SIMULATOR = (
     _p('rate_hz', 1000.0, 'step rate (Hz): one zero-order-hold period of the effort per step',
        read_only=True, low=1.0, high=10000.0),
-    _p('substeps', 4, 'RK4 substeps per period', read_only=True, low=1, high=1000),
+    _p('substeps', 1, 'RK4 substeps per period', read_only=True, low=1, high=1000),
     _p('initial_state', [0.0], 'initial physical state (plant units); a single 0.0 means the '
        'default of the plant', read_only=True),
     _p('lockstep', False, 'true: advance one step only when the effort for the current step '

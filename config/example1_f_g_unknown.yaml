@@ -35,7 +35,7 @@ reference:
 siso_sim:
   ros__parameters:
     rate_hz: 1000.0
-    substeps: 4
+    substeps: 1
     initial_state: [0.0, 6.283185307179586]  # open: on the reference, (y_d, y_d')(0)
 scenario:
   ros__parameters:

@@ -21,7 +21,7 @@ reference:
 mems_sim:
   ros__parameters:
     rate_hz: 1000.0
-    substeps: 4
+    substeps: 1
     initial_state: [5.0, 0.875, 0.0]
     disturbance_kinds: [step, sine]
     disturbance_times_s: [20.0, 30.0]

@@ -24,7 +24,7 @@ reference:
 two_link_sim:
   ros__parameters:
     rate_hz: 1000.0
-    substeps: 4
+    substeps: 1
     initial_state: [0.0, 0.5235987755982988, 1.0471975511965976, 0.0]  # on z1d(0), z2d(0)
 scenario:
   ros__parameters:

@@ -227,4 +227,4 @@ class PlantModel(ABC):
         if count != length:
             raise ValueError(
                 f'{self.name}: {what} must be a sequence of {length} numbers (got {values!r})')
-        return [float(v) for v in values]
+        return list(map(float, values))

@@ -7,6 +7,10 @@ import numpy as np
 
 from plant_sims.base import ArrayLike, PlantModel
 
+_PI = math.pi
+_THREE_PI = 3.0 * math.pi
+_sin = math.sin
+
 
 def _sinc(y: float) -> float:
     """
@@ -75,9 +79,27 @@ class BenchmarkPlant(PlantModel):
         return 2.0 + math.sin(3.0 * math.pi * (x1 - 0.5))
 
     def rates(self, state: Sequence[float], effort: Sequence[float]) -> tuple[float, ...]:
-        """Return (x2, f(x) + g(x) u) of (43)."""
+        """
+        Return (x2, f(x) + g(x) u) of (43).
+
+        `_f`, `_g` and `_sinc` written out, the same operations in the same order (so the
+        same doubles): the simulator calls this four times per RK4 substep, and the five calls
+        they make cost more than their arithmetic.
+        """
         x1, x2 = state
-        return (x2, self._f(x1, x2) + self._g(x1) * effort[0])
+        y = 4.0 * x1
+        if y == 0.0:
+            sinc_1 = 1.0
+        else:
+            arg = _PI * y
+            sinc_1 = _sin(arg) / arg
+        if x2 == 0.0:
+            sinc_2 = 1.0
+        else:
+            arg = _PI * x2
+            sinc_2 = _sin(arg) / arg
+        return (x2, 16.0 * sinc_1 * sinc_2 * sinc_2
+                + (2.0 + _sin(_THREE_PI * (x1 - 0.5))) * effort[0])
 
     def drift(self, x: ArrayLike) -> float:
         """Return f(x) of (43)."""

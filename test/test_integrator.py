@@ -1,7 +1,10 @@
 """Tests of the RK4 simulator: order, zero-order hold, integer-nanosecond time, validity."""
 
+import copy
 import math
 
+from adaptive_rbf_control.config import load_scenario, scenario_files
+from adaptive_rbf_control.offline import run_offline
 import numpy as np
 from plant_sims import make_plant, PlantOutOfRange, PLANTS, Simulator
 from plant_sims.base import PlantModel
@@ -201,3 +204,14 @@ def test_equilibrium_is_kept_by_the_simulator():
     for _ in range(100):
         sim.advance([eq.voltage])
     np.testing.assert_allclose(sim.state, eq.state, atol=1e-12)
+
+
+@pytest.mark.parametrize('path', scenario_files(), ids=lambda path: path.name)
+def test_scenario_substeps_are_converged(path):
+    # Each scenario's RK4 substeps per period must give the plant's response to its loop as
+    # well as many more would: far below the tracking errors the runs report (>= 1e-4).
+    scenario = load_scenario(path)
+    finer = copy.deepcopy(scenario)
+    finer.simulator['substeps'] = 16 * scenario.simulator['substeps']
+    coarse_run, fine_run = (run_offline(s, duration_s=2.0) for s in (scenario, finer))
+    assert np.abs(coarse_run.output - fine_run.output).max() < 1e-8

@@ -90,6 +90,16 @@ def test_benchmark_f_g_match_43(x1, x2):
                                rtol=1e-13)
 
 
+@pytest.mark.parametrize('x1, x2', [(0.0, 0.0), (0.0, 0.4), (0.3, 0.0), (0.3, -0.7),
+                                    (-1.2, 2.5), (1e-300, 1e-300)])
+def test_benchmark_rates_are_f_and_g_bit_for_bit(x1, x2):
+    # rates() writes f and g out for speed; it must give the same doubles as drift, input_gain.
+    plant = make_plant('benchmark')
+    u = 0.7
+    assert plant.rates([x1, x2], [u]) == (x2, plant.drift([x1, x2])
+                                          + plant.input_gain([x1, x2]) * u)
+
+
 def test_benchmark_known_values():
     plant = make_plant('benchmark')
     assert plant.drift([0.125, 0.5]) == pytest.approx(128.0 / math.pi ** 3, rel=1e-14)
