@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import json
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import time
@@ -209,10 +210,11 @@ class LoopRun:
     compute_p99: float
     cpu_pct: float
     latency: np.ndarray = field(repr=False)
+    beside: Optional[dict] = None
 
 
 def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration_s: float,
-             warmup_s: float, directory: Path) -> LoopRun:
+             warmup_s: float, directory: Path, beside: bool = False) -> LoopRun:
     """
     Run the loop in wall time and measure it.
 
@@ -230,12 +232,16 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
         Measured window, and the time left out before it.
     directory : pathlib.Path
         Where the rate's scenario file is written.
+    beside : bool
+        Also run the bare timer (`benchmarks.bare`) at the rate, as one more process, all the
+        time the loop runs: its ticks in the same window are the floor under the same load.
 
     Returns
     -------
     LoopRun
         Period statistics of the controller's ticks, its compute time (p50, p99), its CPU
-        (percent of one core over the window) and the state-to-effort latencies (s).
+        (percent of one core over the window), the state-to-effort latencies (s) and, with
+        ``beside``, the bare timer's `period_stats` over the same window.
 
     """
     path = rate_config(config, rate_hz, directory)
@@ -251,13 +257,26 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
                                                   {'lockstep': 'false'}, before=[simulator]))
             session.start('reference', node_command(NODE_MODULES['reference'], path,
                                                     {'use_sim_time': 'false'}))
+            timer_out = directory / ('beside_%s_%g.npy' % (executor, rate_hz))
+            if beside:
+                timer_out.unlink(missing_ok=True)
+                timer = session.start('bare timer', _bare_timer_command(
+                    rate_hz, START_TIMEOUT_S + warmup_s + duration_s, timer_out))
             session.spin_until(lambda: probe.names is not None, 'the first tick')
             session.spin_for(warmup_s)
             start_ns, cpu_start = time.monotonic_ns(), cpu_seconds(controller.process.pid)
             session.spin_for(duration_s)
             end_ns, cpu_end = time.monotonic_ns(), cpu_seconds(controller.process.pid)
+            if beside:
+                timer.signal(signal.SIGINT)  # it saves its ticks as it stops
+                timer.wait(30.0)
         finally:
             session.close()
+    beside_stats = None
+    if beside:
+        ticks = np.load(timer_out)
+        ticks = ticks[(ticks >= start_ns) & (ticks <= end_ns)]
+        beside_stats = period_stats(np.diff(ticks), factory.period_ns(rate_hz))
     names = probe.names
     window = np.array([row for stamp, row in probe.rows if start_ns <= stamp <= end_ns])
     if len(window) < 2:
@@ -273,15 +292,19 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
                    compute_p50=float(np.percentile(compute, 50)),
                    compute_p99=float(np.percentile(compute, 99)),
                    cpu_pct=100.0 * (cpu_end - cpu_start) / ((end_ns - start_ns) * 1e-9),
-                   latency=latency * 1e-9)
+                   latency=latency * 1e-9, beside=beside_stats)
+
+
+def _bare_timer_command(rate_hz: float, duration_s: float, out: Path) -> List[str]:
+    return [sys.executable, '-m', 'benchmarks.bare', 'timer', '--rate', str(rate_hz),
+            '--duration', str(duration_s), '--out', str(out)]
 
 
 def run_bare_timer(rate_hz: float, executor: str, duration_s: float, warmup_s: float,
                    directory: Path) -> dict:
     """Run the bare timer (empty callback) and return its `period_stats`."""
     out = directory / ('timer_%s_%g.npy' % (executor, rate_hz))
-    command = [sys.executable, '-m', 'benchmarks.bare', 'timer', '--rate', str(rate_hz),
-               '--duration', str(warmup_s + duration_s), '--out', str(out)]
+    command = _bare_timer_command(rate_hz, warmup_s + duration_s, out)
     with executor_variable(executor):
         subprocess.run(command, check=True, timeout=warmup_s + duration_s + 60.0,
                        stdin=subprocess.DEVNULL)

@@ -37,6 +37,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SECTIONS = ('core', 'callback', 'rates', 'latency', 'lockstep')
 #: Scenario of the rate, latency and lockstep runs: Example 1 with Theorem 2.
 LOOP_SCENARIO = ROOT / 'config' / 'example1_f_g_unknown.yaml'
+#: Example 1 with Theorem 1, also run offline.
+OFFLINE_THEOREM1_SCENARIO = ROOT / 'config' / 'example1_f_unknown.yaml'
 US = 1e6
 
 # Targets of issue #5.
@@ -142,10 +144,10 @@ def _log(text: str) -> None:
 
 
 def _loop(settings: Settings, directory: Path, config: Path, rate_hz: float, executor: str,
-          trigger: str):
+          trigger: str, beside: bool = False):
     from benchmarks import ros
     run = ros.run_loop(config, rate_hz, executor, trigger, settings.window_s, settings.warmup_s,
-                       directory)
+                       directory, beside)
     _log('%s %g Hz %s trigger=%s: %.1f Hz, p99 jitter %s us, missed %.2f %%, compute p50 %s '
          'us, CPU %.0f %%, %d latencies' % (
              config.name, rate_hz, executor, trigger, run.period['rate_hz'],
@@ -192,21 +194,25 @@ def bench_rates(settings: Settings, directory: Path) -> Section:
     rows, verdicts = [], []
     for rate in settings.rates:
         for executor in settings.executors:
-            loops, floors, jitter_ratios, missed_differences = [], [], [], []
+            loops, alone, jitter_ratios, missed_differences = [], [], [], []
             for _ in range(settings.loop_repeats):
-                loop = _loop(settings, directory, LOOP_SCENARIO, rate, executor, 'timer')
+                loop = _loop(settings, directory, LOOP_SCENARIO, rate, executor, 'timer',
+                             beside=True)
                 floor = ros.run_bare_timer(rate, executor, settings.window_s,
                                            settings.warmup_s, directory)
-                _log('bare timer %g Hz %s: %.1f Hz, p99 jitter %s us, missed %.2f %%' % (
-                    rate, executor, floor['rate_hz'], _us(floor['jitter_p99']),
-                    floor['missed_pct']))
+                for where, stats in (('beside the loop', loop.beside), ('alone', floor)):
+                    _log('bare timer %s %g Hz %s: %.1f Hz, p99 jitter %s us, missed %.2f %%'
+                         % (where, rate, executor, stats['rate_hz'], _us(stats['jitter_p99']),
+                            stats['missed_pct']))
                 loops.append(loop)
-                floors.append(floor)
-                jitter_ratios.append(loop.period['jitter_p99'] / floor['jitter_p99'])
-                missed_differences.append(loop.period['missed_pct'] - floor['missed_pct'])
+                alone.append(floor)
+                jitter_ratios.append(loop.period['jitter_p99'] / loop.beside['jitter_p99'])
+                missed_differences.append(loop.period['missed_pct']
+                                          - loop.beside['missed_pct'])
             for name, stats, cpu in (
                     ('loop', [run.period for run in loops], [run.cpu_pct for run in loops]),
-                    ('bare timer', floors, None)):
+                    ('bare timer beside the loop', [run.beside for run in loops], None),
+                    ('bare timer alone', alone, None)):
                 rows.append(('%g' % rate, executor, name,
                              '%.1f' % _median([s['rate_hz'] for s in stats]),
                              _us(_median([s['jitter_p50'] for s in stats])),
@@ -216,25 +222,27 @@ def bench_rates(settings: Settings, directory: Path) -> Section:
                              '%.0f' % _median(cpu) if cpu else '', '', ''))
             jitter_ratio = _median(jitter_ratios)
             missed_difference = _median(missed_differences)
-            rows[-2] = rows[-2][:-2] + (_x(jitter_ratio), '%+.2f' % missed_difference)
+            rows[-3] = rows[-3][:-2] + (_x(jitter_ratio), '%+.2f' % missed_difference)
             ok = jitter_ratio <= JITTER_RATIO_TARGET and missed_difference <= MISSED_PP_TARGET
-            verdicts.append('%g Hz, %s: p99 jitter %s of the bare timer (target <= %.1fx), '
-                            'missed %+.2f pp (target <= %g pp): %s' % (
+            verdicts.append('%g Hz, %s: p99 jitter %s of the bare timer beside it (target <= '
+                            '%.1fx), missed %+.2f pp (target <= %g pp): %s' % (
                                 rate, executor, _x(jitter_ratio), JITTER_RATIO_TARGET,
                                 missed_difference, MISSED_PP_TARGET, _verdict(ok)))
     text = ('Wall time: simulator `lockstep:=false` (wall timer), controller '
             "`trigger:=timer`, reference timer, all at the rate, scenario %s; the controller's "
             'tick intervals (`dt` of its internals) after %g s of warm-up, %d x %g s. The '
             'floor: `benchmarks.bare timer`, one node with an empty timer callback, same '
-            'executor, spun the same way, back to back with the loop. Jitter = |interval - '
-            'period| in us; missed in percent of the periods; CPU of the controller process '
-            'in percent of one core (/proc/<pid>/stat).' % (
+            'executor, spun the same way, as one more process beside the loop for the whole '
+            'run (its ticks in the same window: the same machine under the same load, which '
+            'the ratios are taken against), and alone, back to back with the loop. Jitter = '
+            '|interval - period| in us; missed in percent of the periods; CPU of the '
+            'controller process in percent of one core (/proc/<pid>/stat).' % (
                 LOOP_SCENARIO.name, settings.warmup_s, settings.loop_repeats,
                 settings.window_s))
     return Section('Rate, jitter, missed ticks and CPU', text, table(
         ('rate Hz', 'executor', 'run', 'achieved Hz', 'jitter p50', 'jitter p99',
-         'jitter max', 'missed %', 'CPU %', 'p99 jitter / floor', 'missed - floor (pp)'),
-        rows), verdicts)
+         'jitter max', 'missed %', 'CPU %', 'p99 jitter / floor beside',
+         'missed - floor beside (pp)'), rows), verdicts)
 
 
 def bench_latency(settings: Settings, directory: Path) -> Section:
@@ -272,31 +280,36 @@ def bench_lockstep(settings: Settings, directory: Path) -> Section:
     """Measure simulated steps per wall second of a whole scenario, over DDS and offline."""
     from benchmarks import ros
     rows, verdicts = [], []
-    offline = _median([ros.offline_steps_per_s(LOOP_SCENARIO, settings.offline_s)
-                       for _ in range(settings.loop_repeats)])
     real_time = 1000.0
-    rows.append(('offline (run_offline)', '', '%.0f' % offline, _x(offline / real_time),
-                 '1.00x', '', ''))
+    offline, offline_verdicts = {}, []
+    for config in (OFFLINE_THEOREM1_SCENARIO, LOOP_SCENARIO):
+        steps = offline[config] = _median([ros.offline_steps_per_s(config, settings.offline_s)
+                                           for _ in range(settings.loop_repeats)])
+        rows.append(('offline (run_offline), %s' % config.name, '', '%.0f' % steps,
+                     _x(steps / real_time), '1.00x' if config == LOOP_SCENARIO else '', '',
+                     ''))
+        offline_verdicts.append('offline %s >= %gx real time: %s (%s)' % (
+            config.name, OFFLINE_TARGET, _verdict(steps / real_time >= OFFLINE_TARGET),
+            _x(steps / real_time)))
     for executor in settings.latency_executors:
         summaries = [ros.run_lockstep(LOOP_SCENARIO, settings.lockstep_s, executor, directory)
                      for _ in range(settings.loop_repeats)]
         steps = _median([s['steps_per_s'] for s in summaries])
         rows.append(('lockstep over DDS', executor, '%.0f' % steps, _x(steps / real_time),
-                     _x(steps / offline),
+                     _x(steps / offline[LOOP_SCENARIO]),
                      _us(_median([s['compute_time_mean_s'] for s in summaries])),
                      _us(_median([s['compute_time_p99_s'] for s in summaries]))))
         verdicts.append('lockstep over DDS (%s) >= %gx real time: %s (%s)' % (
             executor, LOCKSTEP_TARGET, _verdict(steps / real_time >= LOCKSTEP_TARGET),
             _x(steps / real_time)))
-    verdicts.insert(0, 'offline >= %gx real time: %s (%s)' % (
-        OFFLINE_TARGET, _verdict(offline / real_time >= OFFLINE_TARGET),
-        _x(offline / real_time)))
+    verdicts[:0] = offline_verdicts
     text = ('Scenario %s at 1 kHz: `python -m adaptive_rbf_control.scenario %s --duration %g` '
             '(simulator `lockstep:=true`, controller `trigger:=state`, all nodes on sim time; '
             'steps/s from its summary) and `adaptive_rbf_control.offline.run_offline` for '
-            '%g simulated s; %d repeats. Compute times (node callback, lockstep) in us.' % (
+            '%g simulated s, on it and on %s (Example 1 with Theorem 1); %d repeats. Compute '
+            'times (node callback, lockstep) in us.' % (
                 LOOP_SCENARIO.name, LOOP_SCENARIO.relative_to(ROOT), settings.lockstep_s,
-                settings.offline_s, settings.loop_repeats))
+                settings.offline_s, OFFLINE_THEOREM1_SCENARIO.name, settings.loop_repeats))
     return Section('Lockstep and offline speed', text, table(
         ('run', 'executor', 'steps/s', 'x real time', 'x offline', 'compute mean',
          'compute p99'), rows), verdicts)
