@@ -11,6 +11,7 @@ import math
 import operator
 from typing import Sequence
 
+from adaptive_rbf_control.filtered_error import FilteredError
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
@@ -280,6 +281,57 @@ def leakage(kind: str, sigma: float, r_norm: float) -> float:
     if kind == 'e_modification':
         return sigma * r_norm
     return 0.0
+
+
+@dataclass(frozen=True)
+class SisoTerms:
+    """
+    What the step of a SISO law (Theorem 1 or 2) needs of its gains, as Python floats.
+
+    Attributes
+    ----------
+    filter_row : tuple of float
+        Coefficients of the filtered error (2) over e^(0..n-1): r = sum_k filter_row[k] e^(k).
+    feedforward_row : tuple of float
+        Coefficients of the lambda term of (3) and (17), l1 e^(n-1) + ... + l_(n-1) e^(1),
+        over e^(0..n-1).
+    effort_min, effort_max : float
+        The effort limits.
+
+    Notes
+    -----
+    Both terms are linear in e: their coefficients, read from `FilteredError` once, let the
+    step evaluate them on Python floats (a numpy call costs more than the arithmetic of n
+    entries).
+
+    """
+
+    filter_row: tuple
+    feedforward_row: tuple
+    effort_min: float
+    effort_max: float
+
+    @classmethod
+    def of(cls, gains, order: int) -> 'SisoTerms':
+        """
+        Return the terms of ``gains`` (Theorem1Gains or Theorem2Gains) for a law of ``order``.
+
+        Raises
+        ------
+        ValueError
+            If the gains are for another order n, which fixes the law's networks.
+
+        """
+        if gains.order != order:
+            raise ValueError(f'the order cannot change via set_gains (controller built for '
+                             f'n = {order}, gains have n = {gains.order}); build a new '
+                             'controller')
+        error = FilteredError(gains.lambdas)
+        unit = np.eye(order)
+        low, high = limit_arrays(gains.effort_min, gains.effort_max, 1)
+        return cls(tuple(error.filtered(row) for row in unit),
+                   tuple(error.feedforward(row) for row in unit), float(low[0]),
+                   float(high[0]))
 
 
 class NetworkWeights:

@@ -5,11 +5,11 @@ import math
 import operator
 from typing import Callable, Sequence
 
-from adaptive_rbf_control.filtered_error import check_hurwitz, FilteredError
+from adaptive_rbf_control.filtered_error import check_hurwitz
 from adaptive_rbf_control.laws.common import (
-    check_dt, checked_weights, diagonal, effort_limits, error_names, leakage, limit_arrays,
-    NetworkWeights, NonFiniteInput, positive_number, scalar_or_vector,
-    StepResult, tracking_errors, validate_robust)
+    check_dt, checked_weights, diagonal, effort_limits, error_names, leakage, NetworkWeights,
+    NonFiniteInput, positive_number, scalar_or_vector, SisoTerms, StepResult, tracking_errors,
+    validate_robust)
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
@@ -128,23 +128,10 @@ class Theorem1Controller:
 
     def _install(self, gains: Theorem1Gains) -> None:
         # Build everything derived from the gains before assigning, so a failure changes nothing.
-        if gains.order != self._order:
-            raise ValueError(f'the order cannot change via set_gains (controller built for '
-                             f'n = {self._order}, gains have n = {gains.order}); build a new '
-                             'controller')
+        terms = SisoTerms.of(gains, self._order)
         gain = diagonal('adaptation_gain', gains.adaptation_gain, self._network.n_neurons)
-        low, high = limit_arrays(gains.effort_min, gains.effort_max, 1)
-        error = FilteredError(gains.lambdas)
-        # r of (2) and the lambda term of (3) are linear in e: their coefficients, read from
-        # FilteredError once, let step() evaluate both on Python floats (a numpy call costs
-        # more than the arithmetic of n entries).
-        unit = np.eye(self._order)
-        filter_row = tuple(error.filtered(row) for row in unit)
-        feedforward_row = tuple(error.feedforward(row) for row in unit)
-        self._gains, self._low, self._high, self._error = (
-            gains, float(low[0]), float(high[0]), error)
         self._weights.set_gain(gain)
-        self._filter_row, self._feedforward_row = filter_row, feedforward_row
+        self._gains, self._terms = gains, terms
 
     @property
     def gains(self) -> Theorem1Gains:
@@ -219,18 +206,19 @@ class Theorem1Controller:
         dt = check_dt(dt)
         n = self._order
         x, ref, e = tracking_errors(state, reference, n)
-        r = sum(map(operator.mul, self._filter_row, e))
+        terms = self._terms
+        r = sum(map(operator.mul, terms.filter_row, e))
         weights = self._weights
         products = weights.evaluate(x)  # f^ = W^T phi, |phi|^2
         f_hat = products[0]
         g = _known_gain(self._input_gain(x))
-        u = (-f_hat + self._gains.kv * r + sum(map(operator.mul, self._feedforward_row, e))
+        u = (-f_hat + self._gains.kv * r + sum(map(operator.mul, terms.feedforward_row, e))
              + ref[n]) / g
         if not math.isfinite(u):
             raise NonFiniteInput(f'effort u = {u} is not finite (f_hat = {f_hat}, g = {g})')
         leak = leakage(self._gains.robust_modification, self._gains.sigma, abs(r))
         weight_norm = weights.update(r, leak, dt, products)  # (12)
-        self._effort[0] = min(max(u, self._low), self._high)
+        self._effort[0] = min(max(u, terms.effort_min), terms.effort_max)
         e += (r, u, 0.0, f_hat, g, weight_norm, 0.0)
         return StepResult(self._effort, tuple(e))
 

@@ -5,12 +5,11 @@ import math
 import operator
 from typing import Sequence
 
-from adaptive_rbf_control.filtered_error import check_hurwitz, FilteredError
+from adaptive_rbf_control.filtered_error import check_hurwitz
 from adaptive_rbf_control.laws.common import (
     check_dt, checked_weights, choice, diagonal, effort_limits, error_names, leakage,
-    limit_arrays, NetworkWeights, NonFiniteInput, positive_number,
-    scalar_or_vector, sliding_switch, StepResult, tracking_errors, validate_robust,
-    validate_switch)
+    NetworkWeights, NonFiniteInput, positive_number, scalar_or_vector, SisoTerms,
+    sliding_switch, StepResult, tracking_errors, validate_robust, validate_switch)
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
@@ -205,27 +204,14 @@ class Theorem2Controller:
 
     def _install(self, gains: Theorem2Gains) -> None:
         # Build everything derived from the gains before assigning, so a failure changes nothing.
-        if gains.order != self._order:
-            raise ValueError(f'the order cannot change via set_gains (controller built for '
-                             f'n = {self._order}, gains have n = {gains.order}); build a new '
-                             'controller')
+        terms = SisoTerms.of(gains, self._order)
         gain_f = diagonal('adaptation_gain_f', gains.adaptation_gain_f,
                           self._network_f.n_neurons)
         gain_g = diagonal('adaptation_gain_g', gains.adaptation_gain_g,
                           self._network_g.n_neurons)
-        low, high = limit_arrays(gains.effort_min, gains.effort_max, 1)
-        error = FilteredError(gains.lambdas)
-        # r of (2) and the lambda term of (17) are linear in e: their coefficients, read from
-        # FilteredError once, let step() evaluate both on Python floats (a numpy call costs
-        # more than the arithmetic of n entries).
-        unit = np.eye(self._order)
-        filter_row = tuple(error.filtered(row) for row in unit)
-        feedforward_row = tuple(error.feedforward(row) for row in unit)
-        self._gains, self._low, self._high, self._error = (
-            gains, float(low[0]), float(high[0]), error)
         self._weights_f.set_gain(gain_f)
         self._weights_g.set_gain(gain_g)
-        self._filter_row, self._feedforward_row = filter_row, feedforward_row
+        self._gains, self._terms = gains, terms
 
     @property
     def gains(self) -> Theorem2Gains:
@@ -348,7 +334,8 @@ class Theorem2Controller:
         gains = self._gains
         g_lower = gains.g_lower
         safe = gains.projection == 'discrete_safe'
-        r = sum(map(operator.mul, self._filter_row, e))
+        terms = self._terms
+        r = sum(map(operator.mul, terms.filter_row, e))
         weights_f, weights_g = self._weights_f, self._weights_g
         products_f = weights_f.evaluate(x)  # f^ = W^T phi, |phi|^2
         products_g = weights_g.evaluate(x)  # g^ = P^T psi, |psi|^2
@@ -367,7 +354,7 @@ class Theorem2Controller:
                     active = True
             if g_hat == 0.0 or not math.isfinite(g_hat):
                 raise NonFiniteInput(f'g^(x) = {g_hat}: u1 of (17) is undefined')
-            u1 = (-f_hat + gains.kv * r + sum(map(operator.mul, self._feedforward_row, e))
+            u1 = (-f_hat + gains.kv * r + sum(map(operator.mul, terms.feedforward_row, e))
                   + ref[n]) / g_hat
             u2 = abs(g_hat) / g_lower * abs(u1) * sliding_switch(r, gains.sliding_switch,
                                                                  gains.boundary_layer)
@@ -393,7 +380,7 @@ class Theorem2Controller:
                 weights_g.changed()
             raise
         weights_f.commit()
-        self._effort[0] = min(max(u, self._low), self._high)
+        self._effort[0] = min(max(u, terms.effort_min), terms.effort_max)
         e += (r, u1, u2, f_hat, g_hat, norm_f, norm_g, float(active))
         return StepResult(self._effort, tuple(e))
 
