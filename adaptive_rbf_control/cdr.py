@@ -1,11 +1,12 @@
 """
 Read the loop's messages from their CDR bytes, as a raw subscription gives them (ROS-free).
 
-The nodes subscribe ``state``, ``reference`` and ``effort`` with ``raw=True`` and read the few
-fields they use here, instead of having rclpy build a message object of each: on this machine
-a ``JointTrajectory`` received at 1 kHz cost a subscriber process about 150 us of CPU per
-message as a message object and about 90 us as bytes (``benchmarks``; the Python objects of
-the message, not the bytes, are what costs).
+A subscription with ``raw=True`` hands its callback the message's bytes; reading the few
+fields a node uses from them here, instead of having rclpy build a message object, spares the
+Python objects of the message. Measured here (a ``JointTrajectory`` of one point from another
+process at 1 kHz, EventsExecutor): about 90 us of the subscriber's thread CPU per message
+handled as a message object, about 65 us as bytes read by `joint_trajectory` (which itself
+takes about 8 us; rclpy's deserialization about 21 us).
 
 Notes
 -----

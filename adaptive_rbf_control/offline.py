@@ -82,8 +82,9 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
     Raises
     ------
     ValueError
-        If the controller and the simulator run at different rates (the lockstep loop needs
-        one period), or the plant leaves its valid region.
+        If the controller, the simulator and the reference run at different rates (the
+        lockstep loop needs one period: the reference publishes the sample a period ahead),
+        or the plant leaves its valid region.
 
     """
     plant = factory.make_plant(scenario.plant)
@@ -92,10 +93,12 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
     reference = factory.make_reference(scenario.reference, plant)
     simulator = factory.make_simulator(scenario.simulator, plant)
     nominal_ns = factory.period_ns(scenario.controller['rate_hz'])
-    if factory.period_ns(scenario.simulator['rate_hz']) != nominal_ns:
-        raise ValueError('%s: controller rate_hz (%g) and %s rate_hz (%g) must be equal' % (
-            scenario.path, scenario.controller['rate_hz'], scenario.simulator_name,
-            scenario.simulator['rate_hz']))
+    for name, section in ((scenario.simulator_name, scenario.simulator),
+                          ('reference', scenario.reference)):
+        if factory.period_ns(section['rate_hz']) != nominal_ns:
+            raise ValueError('%s: controller rate_hz (%g) and %s rate_hz (%g) must be equal'
+                             % (scenario.path, scenario.controller['rate_hz'], name,
+                                section['rate_hz']))
     duration_s = scenario.scenario['duration_s'] if duration_s is None else duration_s
     steps = int(round(duration_s * factory.NS_PER_S / nominal_ns))
     report_every = max(1, int(round(progress_every_s * factory.NS_PER_S / nominal_ns)))

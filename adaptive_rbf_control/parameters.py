@@ -237,8 +237,9 @@ REFERENCE = (
        choices=('sine', 'constant', 'smooth_step')),
     _p('order', 2, 'highest derivative published (the relative degree n)', read_only=True,
        low=0, high=3),
-    _p('rate_hz', 1000.0, 'publishing rate in wall time (Hz); in lockstep the reference is '
-       'published on every /clock step instead', read_only=True, low=1.0, high=10000.0),
+    _p('rate_hz', 1000.0, "publishing rate in wall time (Hz); in lockstep the simulator's "
+       'rate: on each /clock step the sample one period ahead is published',
+       read_only=True, low=1.0, high=10000.0),
     _p('amplitude', [1.0], 'sine amplitude, one per output (output unit)'),
     _p('frequency_hz', [1.0], 'sine frequency (Hz), one per output', **NON_NEGATIVE),
     _p('phase', [0.0], 'sine phase (rad), one per output'),

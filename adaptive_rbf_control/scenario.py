@@ -10,9 +10,11 @@ with Theorem 2) as ROS 2 processes on the current ``ROS_DOMAIN_ID``, each as
 ``python -m <module> --ros-args --params-file CONFIG -p ...``, runs them for the duration (the
 file's ``duration_s`` unless ``--duration``), stops them with SIGINT (then SIGTERM and SIGKILL
 after bounded waits) and prints the run's summary: RMS error per output over the whole run and
-after ``rms_after_s``, peak |u|, the achieved rate, missed and late ticks, wall time and steps
-per second. The figures come from what this process received: the controller's internals (the
-tracking errors e or e_i) and its ``effort``, through :mod:`adaptive_rbf_control.metrics`.
+after ``rms_after_s``, peak |u|, the achieved rate, missed and late ticks, the longest gap
+between two ticks' stamps (wall time: a stall of the loop, during which a watchdog may have
+tripped and the safe effort been applied), wall time and steps per second. The figures come
+from what this process received: the controller's internals (the tracking errors e or e_i)
+and its ``effort``, through :mod:`adaptive_rbf_control.metrics`.
 
 Notes
 -----
@@ -50,7 +52,7 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
-from adaptive_rbf_control import factory, metrics
+from adaptive_rbf_control import cdr, factory, metrics
 from adaptive_rbf_control.config import ConfigError, load_scenario, Scenario
 from adaptive_rbf_control.nodes import common
 import numpy as np
@@ -182,15 +184,18 @@ class Watcher(Node):
         self.effort = np.full((steps, n_inputs), np.nan)
         self.have = np.zeros(steps, dtype=bool)
         self.rows: List[np.ndarray] = []
+        self.stamps: List[int] = []  # realtime: the stamps of the ticks (ns)
         self.efforts: List[np.ndarray] = []
         self.elapsed_s = 0.0
         self.first_wall: Optional[float] = None
         self.last_wall: Optional[float] = None
         self.done = False
+        # Raw: this process shares the cores with the loop, and a message object per tick of
+        # each topic would cost it more CPU than everything else it does (see cdr).
         self.internals_sub = self.create_subscription(
-            JointState, 'controller/internals', self._on_internals, _WATCH_QOS)
+            JointState, 'controller/internals', self._on_internals, _WATCH_QOS, raw=True)
         self.effort_sub = self.create_subscription(JointState, 'effort', self._on_effort,
-                                                   _WATCH_QOS)
+                                                   _WATCH_QOS, raw=True)
         self._placeholders = []
 
     def offer_topics(self) -> None:
@@ -199,24 +204,28 @@ class Watcher(Node):
             qos = common.CLOCK_QOS if topic == '/clock' else common.PUBLISHER_QOS
             self._placeholders.append(self.create_publisher(kind, topic, qos))
 
-    def _index(self, msg) -> int:
-        stamp = msg.header.stamp
-        return (common.to_ns(stamp) + self.period_ns // 2) // self.period_ns
+    def _index(self, msg: cdr.JointStateSample) -> int:
+        return (msg.sec * common.NS_PER_S + msg.nanosec + self.period_ns // 2) // self.period_ns
 
-    def _on_internals(self, msg: JointState) -> None:
+    def _on_internals(self, data: bytes) -> None:
         now = time.monotonic()
+        try:
+            msg = cdr.joint_state(data)
+        except cdr.CdrError:
+            return  # not from the controller: nothing to summarise
         if self.names is None:
             self.names = list(msg.name)
             self.dt_index = self.names.index('dt')
             self.internals = np.full((self.steps, len(self.names)), np.nan)
             self.first_wall = now
-        row = np.frombuffer(msg.position, dtype=np.float64)
+        row = np.array(msg.position)
         if row.size != len(self.names):
             return
         self.last_wall = now
         if self.realtime:
             if not self.done:
-                self.rows.append(row.copy())
+                self.rows.append(row)
+                self.stamps.append(msg.sec * common.NS_PER_S + msg.nanosec)
                 self.elapsed_s += row[self.dt_index]
                 self.done = self.elapsed_s >= self.duration_s
             return
@@ -228,13 +237,17 @@ class Watcher(Node):
             self.have[k] = True
             self.done = k == self.steps - 1
 
-    def _on_effort(self, msg: JointState) -> None:
-        effort = np.frombuffer(msg.effort, dtype=np.float64)
+    def _on_effort(self, data: bytes) -> None:
+        try:
+            msg = cdr.joint_state(data)
+        except cdr.CdrError:
+            return
+        effort = np.array(msg.effort)
         if effort.size != self.n_inputs:
             return
         if self.realtime:
             if not self.done and self.names is not None:
-                self.efforts.append(effort.copy())
+                self.efforts.append(effort)
             return
         k = self._index(msg)
         if 0 <= k < self.steps:
@@ -262,11 +275,14 @@ def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bo
         effort = np.array(watcher.efforts).reshape(-1, plant.n_inputs)
         dt = internals[:, names.index('dt')] if len(internals) else np.empty(0)
         t = np.cumsum(dt) - (dt[0] if len(dt) else 0.0)
+        stamps = np.array(watcher.stamps, dtype=np.int64)
+        gap_s = float(np.diff(stamps).max()) / common.NS_PER_S if len(stamps) > 1 else 0.0
     else:
         internals = watcher.internals[watcher.have]
         effort = watcher.effort[watcher.have]
         t = np.nonzero(watcher.have)[0] * (period_ns / common.NS_PER_S)
         dt = internals[:, names.index('dt')]
+        gap_s = period_ns / common.NS_PER_S
     if len(internals) == 0:
         raise RunError('no tick was received')
     columns = ['e'] if 'e' in names else ['e_%d' % (j + 1) for j in range(len(outputs))]
@@ -295,6 +311,7 @@ def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bo
         'nominal_rate_hz': common.NS_PER_S / period_ns,
         'missed_ticks': int(internals[-1, names.index('missed_ticks')]),
         'late_ticks': int(internals[-1, names.index('late_ticks')]),
+        'longest_gap_s': gap_s,
         'compute_time_mean_s': float(np.mean(compute)),
         'compute_time_p99_s': float(np.percentile(compute, 99)),
         'wall_time_s': wall_s,
@@ -313,9 +330,11 @@ def format_summary(summary: dict) -> str:
         '  rms after %-6g %s' % (summary['rms_after_s'],
                                  per(summary['outputs'], summary['rms_after'], '%.6g')),
         '  peak |u|         %s' % per(summary['inputs'], summary['peak_effort'], '%.6g'),
-        '  ticks            %d (lost %d), rate %.1f Hz of %g, missed %d, late %d' % (
+        '  ticks            %d (lost %d), rate %.1f Hz of %g, missed %d, late %d, longest '
+        'gap %.1f ms' % (
             summary['ticks'], summary['lost_ticks'], summary['rate_hz'],
-            summary['nominal_rate_hz'], summary['missed_ticks'], summary['late_ticks']),
+            summary['nominal_rate_hz'], summary['missed_ticks'], summary['late_ticks'],
+            summary['longest_gap_s'] * 1e3),
         '  compute time     mean %.1f us, p99 %.1f us' % (
             summary['compute_time_mean_s'] * 1e6, summary['compute_time_p99_s'] * 1e6),
         '  wall time        %.2f s, %.0f steps/s' % (

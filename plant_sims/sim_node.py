@@ -14,10 +14,15 @@ watchdog trips or clears; subscribes ``effort`` (sensor_msgs/JointState, effort 
 Notes
 -----
 Lockstep (``lockstep: true``, the default). The simulator owns simulated time: at step k it
-publishes ``/clock`` t_k = k * period (integer nanoseconds) and the state stamped t_k, then
+publishes the state stamped t_k = k * period (integer nanoseconds) and ``/clock`` t_k, then
 waits for the effort stamped t_k; on it, it integrates one period with that effort held
 (:class:`plant_sims.integrator.Simulator`, RK4 substeps, disturbances) and moves on. Nothing is
 assumed about how long anyone takes: the run is deterministic and as fast as the loop goes.
+The state goes first because the step waits for the controller's answer to it; ``/clock``
+moves the other nodes' clocks, and the reference node answers it with the sample of the next
+step (see :mod:`adaptive_rbf_control.nodes.reference`), which is not needed before then. (A
+state that comes before its ``/clock`` is a period ahead of the controller's clock, within
+its ``stamp_tolerance_s``.)
 Step 0 is published once the state has ``start_subscribers`` subscribers (or after
 :data:`START_WAIT_S`), and the
 pending step is published again every :data:`REPUBLISH_S` of wall time until its effort
@@ -172,11 +177,11 @@ class SimulatorNode(Node):
             values['effort_timeout_s'], values['safe_effort']))
 
     def _publish_step(self) -> None:
-        """Publish /clock and the state of the current step, both stamped t_k."""
+        """Publish the state and /clock of the current step, both stamped t_k."""
         t_ns = self._simulator.t_ns
+        self._publish_state(t_ns)
         self._clock_out.set_stamp(t_ns)
         self._clock_out.publish(self._clock_pub)
-        self._publish_state(t_ns)
 
     def _publish_state(self, stamp_ns: int) -> None:
         position, velocity = self._simulator.joint_state()

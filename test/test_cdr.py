@@ -5,7 +5,7 @@ import math
 from adaptive_rbf_control import cdr
 from hypothesis import given, settings, strategies as st
 import pytest
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -28,9 +28,11 @@ def test_joint_state_fields_round_trip(stamp, frame_id, name, position, velocity
     message = JointState(name=name, position=position, velocity=velocity, effort=effort)
     message.header.stamp.sec, message.header.stamp.nanosec = stamp
     message.header.frame_id = frame_id
-    sample = cdr.joint_state(serialize_message(message))
+    data = serialize_message(message)
+    sample = cdr.joint_state(data)
+    expected = deserialize_message(data, JointState)  # a string stops at a NUL, in C
     assert (sample.sec, sample.nanosec) == stamp
-    assert sample.name == tuple(name)
+    assert sample.name == tuple(expected.name)
     for got, sent in zip(sample[3:], (position, velocity, effort)):
         assert same(got, sent)
 
@@ -50,9 +52,10 @@ def test_joint_trajectory_fields_round_trip(stamp, frame_id, joint_names, points
                                     accelerations=accelerations, effort=effort)
         item.time_from_start.sec, item.time_from_start.nanosec = sec, nanosec
         message.points.append(item)
-    sample = cdr.joint_trajectory(serialize_message(message))
+    data = serialize_message(message)
+    sample = cdr.joint_trajectory(data)
     assert (sample.sec, sample.nanosec) == stamp
-    assert sample.joint_names == tuple(joint_names)
+    assert sample.joint_names == tuple(deserialize_message(data, JointTrajectory).joint_names)
     assert len(sample.points) == len(points)
     for got, sent in zip(sample.points, points):
         assert all(same(a, b) for a, b in zip(got, sent[:4]))

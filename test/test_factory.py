@@ -1,6 +1,8 @@
 """Building a loop's objects from parameter dicts: the checks that span several parameters."""
 
 from adaptive_rbf_control import factory, parameters
+from adaptive_rbf_control.config import load_scenario, scenario_dir
+from adaptive_rbf_control.offline import run_offline
 import numpy as np
 from plant_sims import make_plant
 import pytest
@@ -34,3 +36,15 @@ def test_tick_dt_uses_integer_nanoseconds():
     assert factory.tick_dt(5 * period, None, period) == 0.001
     assert factory.tick_dt(5 * period, 3 * period, period) == 0.002
     assert factory.seconds(123 * period) == 0.123
+
+
+@pytest.mark.parametrize('section', ['simulator', 'reference'])
+def test_offline_run_needs_one_rate_for_the_whole_loop(section):
+    # The lockstep loop has one period: the simulator steps by it and the reference publishes
+    # the sample one period ahead.
+    scenario = load_scenario(scenario_dir() / 'example1_f_unknown.yaml')
+    getattr(scenario, section)['rate_hz'] = 500.0
+    name = scenario.simulator_name if section == 'simulator' else 'reference'
+    with pytest.raises(ValueError, match='controller rate_hz .1000. and %s rate_hz .500. must '
+                                         'be equal' % name):
+        run_offline(scenario, duration_s=0.01)

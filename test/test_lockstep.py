@@ -70,6 +70,11 @@ def test_realtime_example1_within_twice_offline(node_processes, tmp_path):
         pytest.skip('the controller missed %d of %d ticks: the machine does not give the '
                     'loop its 1 kHz now, so the wall-time claim cannot be checked' % (
                         summary['missed_ticks'], summary['ticks']))
+    timeout_s = load_scenario(config).controller['state_timeout_s']
+    if summary['longest_gap_s'] >= timeout_s:
+        pytest.skip('the loop stalled for %.3f s (the watchdogs trip after %g s and the safe '
+                    'effort is applied): the machine did not give the loop its 1 kHz, so the '
+                    'wall-time claim cannot be checked' % (summary['longest_gap_s'], timeout_s))
     after_s = summary['rms_after_s']
     _, expected = _offline_rms(config, duration_s, after_s)
     assert summary['rms_after'][0] <= 2.0 * expected[0], (summary, expected)

@@ -3,7 +3,10 @@ The nodes as separate processes over DDS: start-up on defaults, retuning, reset,
 
 Every test runs in a ROS domain of its own on loopback (the ``ros_env`` fixture) and waits for
 its peers by bounded polling. Parameters are set through the controller's standard parameter
-services with an rclpy client, which is what ``ros2 param set`` does.
+services with an rclpy client, which is what ``ros2 param set`` does. Two lockstep tests play
+the simulator (``/clock``, ``state``) and, for the controller, the reference node themselves,
+so the order in which messages come is the test's: the reference is a period ahead of the
+loop, not a hop of it.
 """
 
 import math
@@ -11,6 +14,8 @@ from pathlib import Path
 import signal
 import time
 
+from adaptive_rbf_control import factory, parameters
+from adaptive_rbf_control.nodes import common
 from adaptive_rbf_control.nodes.controller import LOOP_INTERNALS
 from diagnostic_msgs.msg import DiagnosticArray
 from plant_sims import make_plant
@@ -19,8 +24,10 @@ from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomic
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 pytestmark = pytest.mark.ros
 
@@ -31,6 +38,9 @@ SIMULATOR = ('-m', 'plant_sims.sim_node')
 THEOREM2_INTERNALS = ('e', 'e_dot', 'r', 'u1', 'u2', 'f_hat', 'g_hat', 'weight_norm_f',
                       'weight_norm_g', 'projection_active')
 STARTUP_S = 45.0
+PERIOD_NS = 1_000_000  # the default rate_hz, 1 kHz
+# How long a test waits to be sure that nothing more comes.
+QUIET_S = 0.3
 
 
 class Probe:
@@ -46,8 +56,8 @@ class Probe:
         self.efforts = []
         self.states = []
         self.diagnostics = []
-        self.node.create_subscription(JointState, 'controller/internals',
-                                      self.internals.append, qos)
+        self.internals_sub = self.node.create_subscription(JointState, 'controller/internals',
+                                                           self.internals.append, qos)
         self.node.create_subscription(JointState, 'effort', self.efforts.append, qos)
         self.node.create_subscription(JointState, 'state', self.states.append, qos)
         self.node.create_subscription(DiagnosticArray, '/diagnostics',
@@ -261,6 +271,179 @@ def test_bad_configuration_is_one_line(node_processes, tmp_path):
         assert process.wait() == 1, process.stderr()
         lines = process.stderr().strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith(expected), lines
+
+
+def _stamp_ns(msg) -> int:
+    return common.to_ns(msg.header.stamp)
+
+
+def _stamped(msg, t_ns: int):
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, common.NS_PER_S)
+    return msg
+
+
+def _clock(t_ns: int) -> Clock:
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = divmod(t_ns, common.NS_PER_S)
+    return msg
+
+
+def test_reference_publishes_a_period_ahead_of_clock(node_processes, probe):
+    """
+    With sim time the reference answers ``/clock`` t_k with its sample of t_k + period.
+
+    A ``/clock`` it did not foresee (the first, a jump, a restart from t = 0, the same one
+    again) gets its own sample first; a step of another period turns the look-ahead off, with
+    an error. The values are the reference's sample at the stamp, exactly.
+    """
+    reference_node = node_processes('reference', *REFERENCE, '--ros-args', '-p',
+                                    'use_sim_time:=true')
+    received = []
+    subscription = probe.node.create_subscription(
+        JointTrajectory, 'reference', received.append,
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    clock = probe.node.create_publisher(Clock, '/clock', common.CLOCK_QOS)
+    # Two subscriptions of /clock: the node's own and rclpy's time source.
+    probe.spin_until(lambda: clock.get_subscription_count() >= 2
+                     and subscription.get_publisher_count() > 0, 'the reference node')
+    values = parameters.validate(parameters.REFERENCE, {})
+    reference = factory.make_reference(values, factory.make_plant(values['plant']))
+    period = PERIOD_NS
+    expected = [(0, [0, period]),  # the first /clock: its own sample, then the next
+                (period, [2 * period]), (2 * period, [3 * period]),
+                (7 * period, [7 * period, 8 * period]),  # a jump
+                (0, [0, period]),  # a simulator restarted from t = 0
+                (0, [0, period]),  # the pending step sent again
+                (period, [2 * period]),
+                (5 * period // 2, [5 * period // 2]),  # 1.5 periods: another rate
+                (4 * period, [4 * period])]
+    for t_ns, stamps in expected:
+        count = len(received)
+        clock.publish(_clock(t_ns))
+        probe.spin_until(lambda: len(received) > count, 'the answer to /clock %d ns' % t_ns,
+                         10.0)
+        probe.spin_for(QUIET_S)
+        answer = received[count:]
+        assert [_stamp_ns(msg) for msg in answer] == stamps, t_ns
+        for msg in answer:
+            point, = msg.points
+            sample = reference.sample(factory.seconds(_stamp_ns(msg)))
+            assert [list(point.positions), list(point.velocities),
+                    list(point.accelerations)] == sample.T.tolist(), _stamp_ns(msg)
+    assert 'not a whole number of periods' in reference_node.stderr()
+    _assert_clean_exit(reference_node, reference_node.stop())
+
+
+def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_processes, probe):
+    """
+    Sim time, trigger state: the state of t_k is computed with the reference of t_k.
+
+    The test is the simulator and the reference node. Each reference comes a period ahead,
+    before the state of the step before (the first two back to back); once the state comes
+    first. y_d of each reference is its state's x (and y_d' its x'), so e = e' = 0 exactly with
+    the right reference only. The controller's clock (no /clock at first, then one a step
+    late) is two periods behind the newest reference, with ``stamp_tolerance_s`` one period:
+    nothing may be refused. A step sent again (a reference behind the latest) is not refused.
+    """
+    controller = node_processes('controller', *CONTROLLER, '--ros-args', '-p',
+                                'use_sim_time:=true', '-p', 'trigger:=state', '-p',
+                                'stamp_tolerance_s:=0.001', '-p', 'state_timeout_s:=60.0')
+    state_pub = probe.node.create_publisher(JointState, 'state', common.PUBLISHER_QOS)
+    reference_pub = probe.node.create_publisher(JointTrajectory, 'reference',
+                                                common.PUBLISHER_QOS)
+    clock = probe.node.create_publisher(Clock, '/clock', common.CLOCK_QOS)
+    probe.spin_until(lambda: state_pub.get_subscription_count() > 0
+                     and reference_pub.get_subscription_count() > 0
+                     and clock.get_subscription_count() > 0
+                     and probe.internals_sub.get_publisher_count() > 0, 'the controller')
+
+    def x(k):
+        return [0.5 + 0.1 * k], [-0.2 * k]
+
+    def reference(k):
+        position, velocity = x(k)
+        point = JointTrajectoryPoint(positions=position, velocities=velocity,
+                                     accelerations=[0.0])
+        reference_pub.publish(_stamped(JointTrajectory(joint_names=['x'], points=[point]),
+                                       k * PERIOD_NS))
+
+    def state(k):
+        position, velocity = x(k)
+        state_pub.publish(_stamped(JointState(name=['x'], position=position,
+                                              velocity=velocity), k * PERIOD_NS))
+
+    def ticks(k):
+        return [m for m in probe.internals if _stamp_ns(m) == k * PERIOD_NS]
+
+    def ticked(k):
+        probe.spin_until(lambda: ticks(k), 'the tick of step %d' % k, 10.0)
+
+    reference(0)
+    reference(1)
+    state(0)
+    ticked(0)
+    for k in (1, 2):
+        if k > 1:
+            clock.publish(_clock((k - 1) * PERIOD_NS))
+        reference(k + 1)
+        probe.spin_for(QUIET_S)  # in before the state of step k
+        state(k)
+        ticked(k)
+    clock.publish(_clock(2 * PERIOD_NS))
+    state(3)
+    ticked(3)
+    # The state first: it waits for the reference of its stamp.
+    clock.publish(_clock(3 * PERIOD_NS))
+    state(4)
+    probe.spin_for(QUIET_S)
+    assert not ticks(4), 'computed without the reference of its stamp'
+    reference(4)
+    ticked(4)
+    # Step 4 sent again, as a lockstep simulator and the reference node do after 0.5 s.
+    reference(3)
+    reference(4)
+    state(4)
+    probe.spin_until(lambda: sum(_stamp_ns(m) == 4 * PERIOD_NS for m in probe.efforts) == 2,
+                     'the effort of step 4 sent again', 10.0)
+    clock.publish(_clock(4 * PERIOD_NS))
+    reference(5)
+    state(5)
+    ticked(5)
+    probe.spin_for(QUIET_S)
+    assert [_stamp_ns(m) for m in probe.internals] == [k * PERIOD_NS for k in range(6)]
+    for message in probe.internals:
+        values = dict(zip(message.name, message.position))
+        assert values['e'] == 0.0 and values['e_dot'] == 0.0, (_stamp_ns(message), values)
+        assert values['dt'] == 0.001 and values['rejected_messages'] == 0.0, values
+    _assert_clean_exit(controller, controller.stop())
+
+
+def test_lockstep_follows_a_simulator_restarted_from_zero(node_processes, probe):
+    """
+    Lockstep: a simulator killed and started again from t = 0 is followed from its step 0.
+
+    The controller's watchdogs trip while there is no simulator, which forgets the stamps and
+    the held references; the reference node sees a ``/clock`` it did not foresee.
+    """
+    sim_time = ('--ros-args', '-p', 'use_sim_time:=true')
+    controller = node_processes('controller', *CONTROLLER, *sim_time, '-p', 'trigger:=state')
+    reference = node_processes('reference', *REFERENCE, *sim_time)
+    lockstep = ('siso_sim', '--ros-args', '-p', 'lockstep:=true')
+    simulator = node_processes('siso_sim', *SIMULATOR, *lockstep)
+    probe.spin_until(lambda: len(probe.internals) >= 300, '300 steps')
+    simulator.popen.kill()
+    simulator.popen.wait()
+    probe.spin_for(QUIET_S)
+    before = len(probe.internals)
+    node_processes('siso_sim_2', *SIMULATOR, *lockstep)
+    probe.spin_until(lambda: len(probe.internals) >= before + 300, '300 steps again')
+    again = probe.internals[before:]
+    assert [_stamp_ns(m) for m in again[:300]] == [k * PERIOD_NS for k in range(300)]
+    for message in again:
+        values = dict(zip(message.name, message.position))
+        assert values['dt'] == 0.001 and values['rejected_messages'] == 0.0, values
+    _assert_clean_exit(controller, controller.stop())
+    _assert_clean_exit(reference, reference.stop())
 
 
 def test_every_scenario_has_a_launch_file():

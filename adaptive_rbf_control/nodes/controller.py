@@ -23,16 +23,25 @@ runs (``ros2 param set /controller kv 30.0``). Structural parameters are read-on
 
 Notes
 -----
-Trigger. ``trigger: state`` computes once per state stamp. With ``use_sim_time`` it waits
-until the state and a reference stamped at or after it are both in (whichever arrives second
+Trigger. ``trigger: state`` computes once per state stamp. With ``use_sim_time`` it computes
+with the reference stamped exactly as the state, once both are in (whichever arrives second
 triggers): with a lockstep simulator, that is one tick per simulated period, exactly, and the
 loop gives the offline runner's numbers (the same calls on the same doubles: the state through
-``plant.from_joint_state``, dt from :func:`factory.tick_dt` of the state stamps, t = stamp in
-seconds). In wall time it computes at once, with the latest reference. A repeated state stamp
-(the simulator waiting for an effort) re-sends the effort computed for it.
+``plant.from_joint_state``, the reference as published, dt from :func:`factory.tick_dt` of the
+state stamps, t = stamp in seconds). The reference node publishes each step's sample on the
+``/clock`` of the step before (:mod:`adaptive_rbf_control.nodes.reference`), so the sample is
+usually in before its state and a step waits for two DDS hops in series (state, effort), not
+three (/clock, reference, then effort). The controller therefore holds the last
+:data:`HELD_REFERENCES` references by stamp (as the arrays the law takes, made on arrival, off
+the critical path too), and its reference subscription keeps as many messages: a reference
+and the next one come back to back after a ``/clock`` the reference did not foresee, and a
+keep-last-1 reader would drop the one the pending state needs. In wall time it computes at
+once, with the latest reference. A repeated state stamp (the simulator waiting for an effort)
+re-sends the effort computed for it.
 
 ``trigger: timer`` computes on a fixed-rate timer of the node's clock (a monotonic clock in
-wall time, or ``/clock``) from the latest state and reference, dt measured between ticks.
+wall time, or ``/clock``) from the latest state and reference (with ``use_sim_time``, the
+reference held for the state's stamp if there is one), dt measured between ticks.
 
 When the reference's stamp differs from the state's (wall time), the reference is moved to
 the state's instant with its own derivatives (a Taylor step), so e is the error at one instant.
@@ -51,10 +60,15 @@ once, at start, so its parameters are all fixed while it runs.
 Faults. A ``state`` or ``reference`` message is checked before any of it is used
 (:mod:`adaptive_rbf_control.guards`): the plant's joint (output) names in order, one value per
 joint (output and derivative the law needs), no NaN or Inf, a stamp no further than
-``stamp_tolerance_s`` ahead of the node's clock and not behind the last accepted one. A
-refused message is counted (``rejected_states``, ``rejected_references`` in the diagnostics,
-``rejected_messages`` in the internals), logged (at most once a second) and dropped: the tick
-uses the last valid one, so nothing of it reaches the weights or the effort. A tick the law
+``stamp_tolerance_s`` ahead of the node's clock and not behind the last accepted one; with
+``use_sim_time`` a reference may be one period further ahead (it is published a period early,
+and can come before the controller's own ``/clock`` of the step before). A reference with the
+stamp of one held, behind the latest, is the reference node sending a step again (the
+simulator re-sent a pending step, for a node that joined late): it is dropped unread and not
+counted. A refused message is counted (``rejected_states``, ``rejected_references`` in the
+diagnostics, ``rejected_messages`` in the internals), logged (at most once a second) and
+dropped: the tick uses the last valid one, so nothing of it reaches the weights or the
+effort. A tick the law
 itself refuses (``NonFiniteInput``, e.g. g(x) = 0) is counted in ``rejected_ticks`` and
 answered with the safe effort; the weights stay as they were.
 
@@ -67,7 +81,7 @@ rate), so the weights are frozen; the episode is logged once and reported on
 tick with the nominal dt. With ``use_sim_time`` nothing is published: a simulator in lockstep
 integrates nothing without an effort, and a safe effort would be taken as the answer to its
 pending step; the stall is only reported (WARN). A trip also forgets the last accepted stamps
-and the held reference, so a simulator restarted from t = 0 is followed. The safe effort is
+and the held references, so a simulator restarted from t = 0 is followed. The safe effort is
 published once more when the node stops.
 
 """
@@ -77,7 +91,7 @@ import math
 import struct
 import sys
 import time
-from typing import List, Optional, Tuple
+from typing import Dict, List, Optional, Tuple
 
 from adaptive_rbf_control import factory, guards, parameters
 from adaptive_rbf_control.config import ConfigError
@@ -88,6 +102,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -100,6 +115,9 @@ DIAGNOSTICS_PERIOD_S = 1.0
 REFUSAL_LOG_PERIOD_S = 1.0
 # How long the final safe effort may take to be acknowledged before the node goes.
 FINAL_EFFORT_ACK_S = 0.5
+#: With ``use_sim_time``, how many references are held by stamp: the state's and the next one
+#: are in use in lockstep, the others are slack.
+HELD_REFERENCES = 4
 
 
 def _plain(value):
@@ -174,7 +192,8 @@ class ControllerNode(Node):
                                                        getattr(controller, 'order', 1) + 1)
         tolerance_ns = round(values['stamp_tolerance_s'] * common.NS_PER_S)
         self._state_stamps = guards.StampCheck(tolerance_ns)
-        self._reference_stamps = guards.StampCheck(tolerance_ns)
+        self._reference_stamps = guards.StampCheck(
+            tolerance_ns + (period_ns if self._sim_time else 0))
         self._watchdogs = {'state': guards.Watchdog(timeout_ns),
                            'reference': guards.Watchdog(timeout_ns)}
         self._rejected_messages = {'state': 0, 'reference': 0}
@@ -192,12 +211,15 @@ class ControllerNode(Node):
         self._internals = self._internals_out.views[0]
         # Where the loop internals (dt, compute_time, ...) sit in the serialized bytes.
         self._loop_offset = self._internals_out.offsets[0] + 8 * len(names)
-        self._references = {}  # order -> preallocated (m, order + 1) reference array
+        self._reference_arrays = {}  # order -> preallocated (m, order + 1) reference array
 
         self._state_msg: Optional[JointState] = None
         self._state_ns = -1
-        self._reference_msg: Optional[JointTrajectory] = None
+        self._reference_msg: Optional[JointTrajectory] = None  # the latest
         self._reference_ns = -1
+        # Sim time: the latest references by stamp, oldest first (stamps never go back), as
+        # arrays ready for the law: made when they come, off the loop's critical path.
+        self._held_references: Dict[int, np.ndarray] = {}
         self._computed_ns: Optional[int] = None
         self._previous_ns: Optional[int] = None
         self._first_tick_ns: Optional[int] = None
@@ -216,8 +238,13 @@ class ControllerNode(Node):
                                                     common.PUBLISHER_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(JointState, 'state', self._on_state, common.LATEST_QOS)
+        reference_qos = common.LATEST_QOS
+        if self._sim_time:
+            reference_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HELD_REFERENCES,
+                                       reliability=ReliabilityPolicy.RELIABLE,
+                                       durability=DurabilityPolicy.VOLATILE)
         self.create_subscription(JointTrajectory, 'reference', self._on_reference,
-                                 common.LATEST_QOS)
+                                 reference_qos)
         self.create_service(Trigger, '~/reset_adaptation', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if self._trigger == 'timer':
@@ -256,16 +283,23 @@ class ControllerNode(Node):
         self._state_ns = stamp_ns
         if self._trigger != 'state':
             return
-        if self._state_ns == self._computed_ns:
+        if stamp_ns == self._computed_ns:
             # The simulator is still waiting for this stamp's effort: send it again.
             self._effort_out.publish(self._effort_pub)
-        elif self._reference_ns >= self._state_ns or (
-                not self._sim_time and self._reference_msg is not None):
-            self._compute_on_state(time.perf_counter_ns())
+        elif self._sim_time:
+            reference = self._held_references.get(stamp_ns)
+            if reference is not None:
+                self._compute_on_state(time.perf_counter_ns(), reference)
+        elif self._reference_msg is not None:
+            self._compute_on_state(time.perf_counter_ns(), self._reference_array(
+                self._reference_msg, stamp_ns - self._reference_ns))
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         stamp = msg.header.stamp
         stamp_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+        held = self._held_references
+        if stamp_ns in held and stamp_ns != self._reference_ns:
+            return  # sent again with a step the simulator re-sent: held already
         problem = (self._reference_check.problem(msg.joint_names, msg.points)
                    or self._reference_stamps.problem(stamp_ns, self._clock_ns()))
         if problem is not None:
@@ -275,17 +309,26 @@ class ControllerNode(Node):
         self._fed('reference')
         self._reference_msg = msg
         self._reference_ns = stamp_ns
-        if (self._trigger == 'state' and self._state_msg is not None
-                and self._state_ns != self._computed_ns
-                and self._reference_ns >= self._state_ns):
-            self._compute_on_state(time.perf_counter_ns())
+        if self._sim_time:
+            held[stamp_ns] = self._reference_array(msg, 0).copy()
+            if len(held) > HELD_REFERENCES:
+                del held[next(iter(held))]
+        if (self._trigger != 'state' or self._state_msg is None
+                or self._state_ns == self._computed_ns):
+            return
+        if self._sim_time:
+            if stamp_ns == self._state_ns:
+                self._compute_on_state(time.perf_counter_ns(), held[stamp_ns])
+        elif stamp_ns >= self._state_ns:
+            self._compute_on_state(time.perf_counter_ns(),
+                                   self._reference_array(msg, self._state_ns - stamp_ns))
 
-    def _compute_on_state(self, started_ns: int) -> None:
+    def _compute_on_state(self, started_ns: int, reference: np.ndarray) -> None:
         t_ns = self._state_ns
         previous = self._computed_ns
         self._count(t_ns, previous)
         self._compute(factory.seconds(t_ns), factory.tick_dt(t_ns, previous, self._period_ns),
-                      t_ns - self._reference_ns, started_ns)
+                      reference, started_ns)
         self._computed_ns = t_ns
 
     def _on_timer(self) -> None:
@@ -304,9 +347,12 @@ class ControllerNode(Node):
         previous = self._previous_ns
         self._count(now_ns, previous)
         self._previous_ns = now_ns
+        reference = self._held_references.get(self._state_ns)
+        if reference is None:
+            reference = self._reference_array(self._reference_msg,
+                                              self._state_ns - self._reference_ns)
         self._compute(factory.seconds(now_ns - self._first_tick_ns),
-                      factory.tick_dt(now_ns, previous, self._period_ns),
-                      self._state_ns - self._reference_ns, started_ns)
+                      factory.tick_dt(now_ns, previous, self._period_ns), reference, started_ns)
 
     def _count(self, t_ns: int, previous: Optional[int]) -> None:
         """Count the tick, and the missed and late ones, from its interval."""
@@ -320,12 +366,12 @@ class ControllerNode(Node):
         if 2 * interval > 3 * self._period_ns:
             self._late += 1
 
-    def _compute(self, t: float, dt: float, shift_ns: int, started_ns: int) -> None:
+    def _compute(self, t: float, dt: float, reference: np.ndarray, started_ns: int) -> None:
         """
         Run one step of the law and publish the effort and the internals.
 
-        ``shift_ns`` is the state's stamp minus the reference's: the reference is moved to
-        the instant of the state (see :meth:`_reference_array`).
+        The state is the latest; ``reference`` is y_d^(0..order) at its instant, (m, order + 1)
+        (see :meth:`_reference_array`).
         """
         if self._pending_gains is not None:
             self._controller.set_gains(self._pending_gains)
@@ -340,7 +386,6 @@ class ControllerNode(Node):
         n = self._n_internals
         try:
             measured = self._plant.from_joint_state(state.position, state.velocity)
-            reference = self._reference_array(self._reference_msg, shift_ns)
             result = self._controller.step(t, dt, self._controller_input(measured), reference)
             self._effort[:] = result.effort
             self._internals[:n] = result.internals
@@ -369,16 +414,16 @@ class ControllerNode(Node):
         derivative is moved to the state's instant with the Taylor series of the ones above it,
         y_d^(k)(t + s) = sum_j y_d^(k+j)(t) s^j / j!, so e is the error at the state's instant
         rather than the timers' phase difference times y_d'. Equal stamps (lockstep) leave the
-        values as they are.
+        values as they are. The array is the node's, overwritten by the next call.
         """
         point = msg.points[0]
         fields = (point.positions, point.velocities, point.accelerations, point.effort)
         order = 0
         while order < 3 and len(fields[order + 1]) == self._n_outputs:
             order += 1
-        reference = self._references.get(order)
+        reference = self._reference_arrays.get(order)
         if reference is None:
-            reference = self._references[order] = np.empty((self._n_outputs, order + 1))
+            reference = self._reference_arrays[order] = np.empty((self._n_outputs, order + 1))
         if not shift_ns:
             for k in range(order + 1):
                 reference[:, k] = fields[k]
@@ -457,6 +502,7 @@ class ControllerNode(Node):
             self._reference_stamps.restart()
             self._reference_msg = None
             self._reference_ns = -1
+            self._held_references.clear()
         # The next tick's dt is the nominal period, not the length of the outage.
         self._computed_ns = None
         self._previous_ns = None

@@ -11,9 +11,21 @@ effort = y_d''' (JointTrajectoryPoint has no jerk field); fields above ``order``
 
 Notes
 -----
-With ``use_sim_time`` (lockstep) it publishes on every ``/clock`` message, for t = that clock
-time exactly, stamped with it: the controller pairs it with the state of the same stamp. The
-subscription is reliable, so no simulated step goes without its reference.
+With ``use_sim_time`` (lockstep) it publishes on every ``/clock`` message t_k the sample for
+the next step, t_k + period (the period of ``rate_hz``, which must be the simulator's), stamped
+with that time: the controller holds it until the state of the same stamp comes, and computes
+with the pair. So the reference is off the loop's critical path: a step costs the two DDS hops
+state -> controller -> effort, instead of three in series (/clock -> reference -> controller)
+when the reference answered each /clock with its own instant. A ``/clock`` it did not foresee
+(the first one, a simulator restarted from t = 0, a jump, one it missed, or a pending step the
+simulator sends again for a subscriber that joined late) gets its own sample first, then the
+next one. The subscription is reliable, so no simulated step goes without its reference.
+
+A ``/clock`` step that is not a whole number of periods means ``rate_hz`` is not the
+simulator's: that is logged as an error, once, and from then on each sample is published on its
+own ``/clock`` only, one hop slower per step. (With the simulator's period the shorter, the
+controller refuses the sample published ahead of the step that told, and the loop resumes when
+its watchdog has tripped and the simulator sends that step again.)
 
 In wall time it publishes on a ``rate_hz`` timer, stamped with the node's clock, for t counted
 from the moment the first subscriber (the controller) was matched: the trajectory starts when
@@ -73,6 +85,10 @@ class ReferenceNode(Node):
         self._publisher = self.create_publisher(JointTrajectory, 'reference',
                                                 common.PUBLISHER_QOS)
         self._start_ns: Optional[int] = None
+        self._period_ns = factory.period_ns(values['rate_hz'])
+        self._clock_ns: Optional[int] = None  # the latest /clock
+        self._ahead_ns: Optional[int] = None  # the sample published ahead: the /clock foreseen
+        self._look_ahead = True
         if self.get_parameter('use_sim_time').value:
             self.create_subscription(Clock, '/clock', self._on_clock, common.LATEST_QOS)
         else:
@@ -86,8 +102,24 @@ class ReferenceNode(Node):
         self._message.publish(self._publisher)
 
     def _on_clock(self, msg: Clock) -> None:
+        """Publish the sample of the next step; first this one's, if it was not foreseen."""
         t_ns = common.to_ns(msg.clock)
-        self._publish(t_ns, t_ns)
+        previous = self._clock_ns
+        self._clock_ns = t_ns
+        if t_ns != self._ahead_ns:
+            if (self._look_ahead and previous is not None and t_ns > previous
+                    and (t_ns - previous) % self._period_ns):
+                self._look_ahead = False
+                self._ahead_ns = None
+                self.get_logger().error(
+                    '/clock stepped %.9f s, not a whole number of periods of rate_hz (%.9f s): '
+                    "in lockstep rate_hz must be the simulator's; each sample is now published "
+                    'on its own /clock only (one DDS hop more per step)' % (
+                        (t_ns - previous) / common.NS_PER_S, self._period_ns / common.NS_PER_S))
+            self._publish(t_ns, t_ns)
+        if self._look_ahead:
+            self._ahead_ns = t_ns + self._period_ns
+            self._publish(self._ahead_ns, self._ahead_ns)
 
     def _on_timer(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
