@@ -208,6 +208,8 @@ class LoopRun:
     period: dict
     compute_p50: float
     compute_p99: float
+    compute_cpu_p50: float
+    compute_cpu_p99: float
     cpu_pct: float
     latency: np.ndarray = field(repr=False)
     beside: Optional[dict] = None
@@ -239,7 +241,8 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
     Returns
     -------
     LoopRun
-        Period statistics of the controller's ticks, its compute time (p50, p99), its CPU
+        Period statistics of the controller's ticks, its compute time (p50, p99; wall and,
+        where the controller reports ``compute_cpu_time``, thread CPU), its CPU
         (percent of one core over the window), the state-to-effort latencies (s) and, with
         ``beside``, the bare timer's `period_stats` over the same window.
 
@@ -284,6 +287,10 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
     period_ns = factory.period_ns(rate_hz)
     dt_ns = np.rint(window[:, names.index('dt')] * common.NS_PER_S)
     compute = window[:, names.index('compute_time')]
+    # The callback's thread CPU time, where the controller reports it: wall time less the
+    # time the thread was preempted.
+    compute_cpu = (window[:, names.index('compute_cpu_time')] if 'compute_cpu_time' in names
+                   else np.full(len(window), np.nan))
     latency = np.array([probe.effort_ns[stamp] - received
                         for stamp, received in probe.state_ns.items()
                         if start_ns <= received <= end_ns and stamp in probe.effort_ns])
@@ -291,6 +298,8 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
                    period=period_stats(dt_ns[1:], period_ns),
                    compute_p50=float(np.percentile(compute, 50)),
                    compute_p99=float(np.percentile(compute, 99)),
+                   compute_cpu_p50=float(np.percentile(compute_cpu, 50)),
+                   compute_cpu_p99=float(np.percentile(compute_cpu, 99)),
                    cpu_pct=100.0 * (cpu_end - cpu_start) / ((end_ns - start_ns) * 1e-9),
                    latency=latency * 1e-9, beside=beside_stats)
 

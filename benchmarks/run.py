@@ -171,21 +171,25 @@ def bench_callback(settings: Settings, directory: Path) -> Section:
                             'events', 'timer')
         p50 = _median([run.compute_p50 for run in runs])
         p99 = _median([run.compute_p99 for run in runs])
+        cpu_p50 = _median([run.compute_cpu_p50 for run in runs])
+        cpu_p99 = _median([run.compute_cpu_p99 for run in runs])
         share = 100.0 * p50 / period
         ok = share < CALLBACK_SHARE_TARGET
-        rows.append((law, core.LAW_SCENARIOS[law], _us(p50), _us(p99), '%.1f %%' % share,
-                     '%.1f %%' % (100.0 * p99 / period),
+        rows.append((law, core.LAW_SCENARIOS[law], _us(p50), _us(p99), _us(cpu_p50),
+                     _us(cpu_p99), '%.1f %%' % share, '%.1f %%' % (100.0 * p99 / period),
                      '< %g %%: %s' % (CALLBACK_SHARE_TARGET, _verdict(ok))))
-        verdicts.append('%s inside the callback under %g %% of a 1 kHz period: %s (%.1f %%)'
-                        % (law, CALLBACK_SHARE_TARGET, _verdict(ok), share))
+        verdicts.append('%s inside the callback under %g %% of a 1 kHz period: %s (%.1f %%; '
+                        'thread CPU %s us)' % (law, CALLBACK_SHARE_TARGET, _verdict(ok), share,
+                                               _us(cpu_p50)))
     text = ("The controller node's own `compute_time` (its `controller/internals`): from the "
             'start of the tick callback to after the effort is published, in a wall-time '
             'loop at 1 kHz (simulator `lockstep:=false`, controller `trigger:=timer`, '
-            'EventsExecutor), %d x %g s. Times in us.' % (settings.loop_repeats,
-                                                          settings.window_s))
+            'EventsExecutor), %d x %g s; and `compute_cpu_time`, the thread CPU time of the '
+            'same span (wall time less preemption: four processes share two cores here). '
+            'Times in us.' % (settings.loop_repeats, settings.window_s))
     return Section('Tick cost inside the controller callback', text, table(
-        ('law', 'scenario', 'compute p50', 'compute p99', 'p50 / 1 ms', 'p99 / 1 ms',
-         'target'), rows), verdicts)
+        ('law', 'scenario', 'compute p50', 'compute p99', 'thread CPU p50', 'thread CPU p99',
+         'p50 / 1 ms', 'p99 / 1 ms', 'target'), rows), verdicts)
 
 
 def bench_rates(settings: Settings, directory: Path) -> Section:
