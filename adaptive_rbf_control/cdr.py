@@ -51,13 +51,15 @@ class TrajectorySample(NamedTuple):
     """
     The fields of a ``trajectory_msgs/JointTrajectory`` the loop uses.
 
-    ``points`` holds, per point, its (positions, velocities, accelerations, effort).
+    ``points`` holds, per point, its (positions, velocities, accelerations, effort);
+    ``times_from_start`` each point's ``time_from_start`` in integer nanoseconds.
     """
 
     sec: int
     nanosec: int
     joint_names: Tuple[str, ...]
     points: Tuple[Tuple[Tuple[float, ...], ...], ...]
+    times_from_start: Tuple[int, ...]
 
 
 def _order(data: bytes) -> str:
@@ -152,18 +154,21 @@ def joint_trajectory(data: bytes) -> TrajectorySample:
         if count > len(data) - offset:
             raise CdrError('a sequence of %d points runs past the end of the message' % count)
         points = []
+        times = []
+        stamp = _STAMP[order]
         for _ in range(count):
             fields = []
             for _ in range(4):  # positions, velocities, accelerations, effort
                 values, offset = _doubles(data, offset, order)
                 fields.append(values)
-            offset += -(offset - _HEADER_SIZE) % 4 + 8  # time_from_start (int32, uint32)
+            offset += -(offset - _HEADER_SIZE) % 4
+            seconds, nanoseconds = stamp.unpack_from(data, offset)  # time_from_start
+            offset += 8
             points.append(tuple(fields))
-        if offset > len(data):
-            raise CdrError('the message ends before its last field')
+            times.append(seconds * 1_000_000_000 + nanoseconds)
     except struct.error:
         raise CdrError('the message ends before its last field') from None
-    return TrajectorySample(sec, nanosec, joint_names, tuple(points))
+    return TrajectorySample(sec, nanosec, joint_names, tuple(points), tuple(times))
 
 
 def clock(data: bytes) -> Tuple[int, int]:

@@ -71,7 +71,7 @@ class EffortCheck:
 
 class TrajectoryCheck:
     """
-    Check a ``reference`` JointTrajectory: y_d and the derivatives the law needs.
+    Check a ``reference`` JointTrajectory: y_d and the derivatives the law needs, per point.
 
     Parameters
     ----------
@@ -79,41 +79,60 @@ class TrajectoryCheck:
         The plant's output names: the message's joint_names, in order.
     min_columns : int
         How many derivatives (y_d included) the law needs.
+    max_points : int
+        The most points a message may carry.
 
     Notes
     -----
-    Exactly one point: positions = y_d, velocities = y_d', accelerations = y_d'', effort =
-    y_d''' (JointTrajectoryPoint has no jerk field), each with one value per output, from y_d
-    up to at least ``min_columns`` fields, and the fields above the highest one empty.
+    One to ``max_points`` points, each the sample at header.stamp + its time_from_start
+    (non-negative, strictly increasing from point to point): positions = y_d, velocities =
+    y_d', accelerations = y_d'', effort = y_d''' (JointTrajectoryPoint has no jerk field), each
+    with one value per output, from y_d up to at least ``min_columns`` fields, and the fields
+    above the highest one empty; the same fields in every point. Every point is checked.
 
     """
 
-    def __init__(self, outputs: Sequence[str], min_columns: int) -> None:
+    def __init__(self, outputs: Sequence[str], min_columns: int, max_points: int) -> None:
         self._outputs = list(outputs)
         self._min_columns = min_columns
+        self._max_points = max_points
         count = len(self._outputs)
         # The field lengths allowed, (m, m, m, 0) and so on: one set lookup per message.
         self._shapes = {(count,) * filled + (0,) * (4 - filled)
                         for filled in range(min_columns, 5)}
 
-    def problem(self, joint_names: Sequence[str], points: Sequence) -> Optional[str]:
-        """Return why the message's ``joint_names`` and ``points`` cannot be used, or None."""
+    def problem(self, joint_names: Sequence[str], points: Sequence[Sequence[Sequence[float]]],
+                times_from_start: Sequence[int]) -> Optional[str]:
+        """
+        Return why the message cannot be used, or None.
+
+        ``points`` holds each point's (positions, velocities, accelerations, effort),
+        ``times_from_start`` each point's time_from_start in nanoseconds.
+        """
         if list(joint_names) != self._outputs:
             return 'reference joint_names %s are not the outputs %s' % (
                 list(joint_names), self._outputs)
-        if len(points) != 1:
-            return ('reference must have exactly one point (y_d and its derivatives at the '
-                    'stamp) (got %d)' % len(points))
-        point = points[0]
-        fields = (point.positions, point.velocities, point.accelerations, point.effort)
-        lengths = tuple(map(len, fields))
+        if not 1 <= len(points) <= self._max_points:
+            return ('reference must have 1 to %d points (y_d and its derivatives at instants '
+                    'from the stamp) (got %d)' % (self._max_points, len(points)))
+        if times_from_start[0] < 0 or any(
+                later <= earlier
+                for earlier, later in zip(times_from_start, times_from_start[1:])):
+            return ('reference points must have non-negative, strictly increasing '
+                    'time_from_start (got %s ns)' % list(times_from_start))
+        lengths = tuple(map(len, points[0]))
         if lengths not in self._shapes:
             return ('reference must give y_d and its first %d derivatives, %d values each, in '
                     'positions, velocities, accelerations, effort, with higher fields empty '
                     '(got lengths %s)' % (self._min_columns - 1, len(self._outputs),
                                           list(lengths)))
-        if not all(map(_finite, fields)):
-            return 'reference has NaN or Inf values: %s' % [list(f) for f in fields if f]
+        for index, fields in enumerate(points):
+            if index and tuple(map(len, fields)) != lengths:
+                return 'reference point %d has field lengths %s, point 0 %s' % (
+                    index, [len(f) for f in fields], list(lengths))
+            if not all(map(_finite, fields)):
+                return 'reference point %d has NaN or Inf values: %s' % (
+                    index, [list(f) for f in fields if f])
         return None
 
 

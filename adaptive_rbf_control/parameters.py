@@ -153,6 +153,11 @@ SAFE_EFFORTS = ('zero', 'hold')
 #: of a few periods would trip on those scheduling stalls. With this one, 20 s of the loop
 #: beside four CPU-bound processes (621 Hz achieved) tripped neither watchdog.
 WATCHDOG_TIMEOUT_S = 0.02
+#: Default rate of the lockstep simulator's /clock (Hz of simulated time): every 10 steps at
+#: 1 kHz. Measured on Example 1 (Theorem 2, 2-core machine), lockstep steps/s: /clock every
+#: step 1.7e3, every 5, 10 or 20 steps 2.2e3 to 2.4e3 alike; every 50 steps stalls (its
+#: look-ahead and period exceed the default stamp_tolerance_s). 10 steps keeps a wide margin.
+CLOCK_RATE_HZ = 100.0
 
 CONTROLLER = (
     _p('law', 'theorem2', 'control law: theorem1 (f unknown, g known), theorem2 (f and g '
@@ -226,7 +231,9 @@ CONTROLLER = (
        'input, shutdown): zero (0 clipped into the effort limits) or hold (the last effort '
        'computed)', read_only=True, choices=SAFE_EFFORTS),
     _p('stamp_tolerance_s', 0.1, 'a state or reference stamped further than this ahead of '
-       "the controller's clock is refused (s); the clocks of two hosts must agree within it",
+       "the controller's clock is refused (s); the clocks of two hosts must agree within it, "
+       "and in lockstep it must cover the simulator's /clock period plus the reference's "
+       'look_ahead_s (the clock stands at the last /clock)',
        read_only=True, **POSITIVE, high=3600.0),
 )
 
@@ -238,8 +245,17 @@ REFERENCE = (
     _p('order', 2, 'highest derivative published (the relative degree n)', read_only=True,
        low=0, high=3),
     _p('rate_hz', 1000.0, "publishing rate in wall time (Hz); in lockstep the simulator's "
-       'rate: on each /clock step the sample one period ahead is published',
+       'rate: the samples published ahead on each /clock are a period apart',
        read_only=True, low=1.0, high=10000.0),
+    _p('look_ahead_s', 2.0 / CLOCK_RATE_HZ, 'lockstep: on each /clock, the samples up to this '
+       'far ahead of it not published yet go out in one message (s, rounded to whole periods, '
+       "at least one); must be at least the simulator's /clock period (1/clock_rate_hz), and "
+       "the two together within the controller's stamp_tolerance_s",
+       read_only=True, **POSITIVE, high=1.0),
+    _p('start_with_loop', True, 'wall time: publish y_d(0) until the first message on effort '
+       '(the loop closing: the plant starts on that effort) and count t from it (true), or '
+       'count t from the first subscriber of reference (false: for a reference that drives '
+       'something else); ignored with use_sim_time', read_only=True),
     _p('amplitude', [1.0], 'sine amplitude, one per output (output unit)'),
     _p('frequency_hz', [1.0], 'sine frequency (Hz), one per output', **NON_NEGATIVE),
     _p('phase', [0.0], 'sine phase (rad), one per output'),
@@ -260,6 +276,11 @@ SIMULATOR = (
        'has arrived, publishing /clock (simulated time; run the others with use_sim_time); '
        'false: a wall-time timer, as the controller and reference run by default',
        read_only=True),
+    _p('clock_rate_hz', CLOCK_RATE_HZ, 'lockstep: /clock is published every round(rate_hz / '
+       'clock_rate_hz) steps (every step if that is below 1; Hz of simulated time) and with '
+       "every step sent again; the reference's look_ahead_s must cover its period, and the "
+       "states, up to that period ahead of the other nodes' clocks, must stay within the "
+       "controller's stamp_tolerance_s", read_only=True, **POSITIVE, high=10000.0),
     _p('start_subscribers', 1, 'lockstep: step 0 is published once state has this many '
        'subscribers (the controller; the scenario runner asks for one more when it records)',
        read_only=True, low=1, high=100),

@@ -24,8 +24,9 @@ What the analysis reads (topic names are matched by their ending, so a namespace
   ..., the adaptive internals, and ``dt``, ``compute_time`` (s), ``missed_ticks`` (a running
   count) and ``late_ticks``;
 - ``state`` (JointState position/velocity), ``effort`` (JointState effort) and ``reference``
-  (trajectory_msgs/JointTrajectory, one point), each matched to the tick of the same stamp
-  (the latest one at or before it);
+  (trajectory_msgs/JointTrajectory: each point at header.stamp + its time_from_start, so a
+  message of several samples, as the reference node sends in lockstep, gives one row each),
+  each matched to the tick of the same stamp (the latest one at or before it);
 - the ``parameters`` metadata records (every node's parameters at the start) and
   ``/parameter_events`` (every change, with its time); the simulator's ``disturbance_*``
   parameters give the disturbance times.
@@ -170,8 +171,15 @@ def _stamp(header) -> float:
 
 
 _EMPTY = np.zeros(0)
+_TRAJECTORY_FIELDS = ('positions', 'velocities', 'accelerations', 'effort')
 _UINT32 = struct.Struct('<I').unpack_from
 _TIME = struct.Struct('<iI').unpack_from
+
+
+def _seconds(t_ns: int) -> float:
+    """Return integer nanoseconds as the seconds a stamp (sec, nanosec) reads as."""
+    sec, nanosec = divmod(t_ns, 1_000_000_000)
+    return sec + nanosec * 1e-9
 
 
 class _Cdr:
@@ -198,10 +206,14 @@ class _Cdr:
         return value
 
     def time(self) -> float:
+        return _seconds(self.time_ns())
+
+    def time_ns(self) -> int:
+        """Read a builtin_interfaces Time or Duration as integer nanoseconds."""
         self.offset += -self.offset % 4
         sec, nanosec = _TIME(self.data, self.offset)
         self.offset += 8
-        return sec + nanosec * 1e-9
+        return sec * 1_000_000_000 + nanosec
 
     def string(self) -> str:
         length = self.uint32()
@@ -241,24 +253,38 @@ def _read_joint_state(data: bytes, cache: dict):
 
 
 def _read_joint_trajectory(data: bytes, cache: dict):
-    """Return (stamp, joint names, the first point's arrays) of a JointTrajectory."""
+    """
+    Return [(instant, joint names, arrays)] of a JointTrajectory, one per point.
+
+    A point's instant is the stamp + its time_from_start; a message without points gives one
+    row at its stamp, with empty arrays.
+    """
     cdr = _Cdr(data)
-    stamp = cdr.time()
+    stamp_ns = cdr.time_ns()
     cdr.string()
     names = cdr.strings(cache)
-    fields = ('positions', 'velocities', 'accelerations', 'effort')
-    if cdr.uint32() == 0:
-        return stamp, names, {name: _EMPTY for name in fields}
-    return stamp, names, {name: cdr.float64s() for name in fields}
+    count = cdr.uint32()
+    if count == 0:
+        return [(_seconds(stamp_ns), names, {name: _EMPTY for name in _TRAJECTORY_FIELDS})]
+    rows = []
+    for _ in range(count):
+        arrays = {name: cdr.float64s() for name in _TRAJECTORY_FIELDS}
+        rows.append((_seconds(stamp_ns + cdr.time_ns()), names, arrays))
+    return rows
 
 
 def _from_decoded(role: str, message):
-    """Return the same triple as the CDR readers, from a message decoded with its schema."""
+    """Return what the CDR readers return, from a message decoded with its schema."""
     if role == 'reference':
-        point = message.points[0] if message.points else None
-        return _stamp(message.header), tuple(message.joint_names), {
-            name: np.asarray(getattr(point, name) if point else [], dtype=float)
-            for name in ('positions', 'velocities', 'accelerations', 'effort')}
+        stamp = message.header.stamp
+        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        names = tuple(message.joint_names)
+        if not message.points:
+            return [(_seconds(stamp_ns), names, {name: _EMPTY for name in _TRAJECTORY_FIELDS})]
+        return [(_seconds(stamp_ns + point.time_from_start.sec * 1_000_000_000
+                          + point.time_from_start.nanosec), names,
+                 {name: np.asarray(getattr(point, name), dtype=float)
+                  for name in _TRAJECTORY_FIELDS}) for point in message.points]
     return _stamp(message.header), tuple(message.name), {
         name: np.asarray(getattr(message, name), dtype=float)
         for name in ('position', 'velocity', 'effort')}
@@ -291,8 +317,12 @@ def load(path) -> LoadedRun:
         role = roles.get(message.topic)
         if role is not None:
             try:
-                read = _read_joint_trajectory if role == 'reference' else _read_joint_state
-                rows[role].append((message.log_time_ns, read(message.data, caches[role])))
+                if role == 'reference':
+                    rows[role].extend((message.log_time_ns, point) for point in
+                                      _read_joint_trajectory(message.data, caches[role]))
+                else:
+                    rows[role].append((message.log_time_ns,
+                                       _read_joint_state(message.data, caches[role])))
                 continue
             except (ValueError, IndexError):
                 pass  # not little-endian CDR: decode it from its schema below
@@ -304,6 +334,9 @@ def load(path) -> LoadedRun:
         decoded = decoder(message.data)
         if role is None:
             events.append((message.log_time_ns, decoded))
+        elif role == 'reference':
+            rows[role].extend((message.log_time_ns, point)
+                              for point in _from_decoded(role, decoded))
         else:
             rows[role].append((message.log_time_ns, _from_decoded(role, decoded)))
     reader.scan()

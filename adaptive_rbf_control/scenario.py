@@ -13,8 +13,10 @@ after bounded waits) and prints the run's summary: RMS error per output over the
 after ``rms_after_s``, peak |u|, the achieved rate, missed and late ticks, the longest gap
 between two ticks' stamps (wall time: a stall of the loop, during which a watchdog may have
 tripped and the safe effort been applied), wall time and steps per second. The figures come
-from what this process received: the controller's internals (the tracking errors e or e_i)
-and its ``effort``, through :mod:`adaptive_rbf_control.metrics`.
+from what this process received: the controller's internals (the tracking errors e or e_i,
+and the effort it published, ``effort_<input>``), through :mod:`adaptive_rbf_control.metrics`.
+This process does not subscribe ``effort``: every reader of it costs the controller's publish
+and the loop's step.
 
 Notes
 -----
@@ -26,8 +28,8 @@ started last: it starts the loop, so every subscriber is in place for step 0.
 
 ``--realtime``: wall time, the simulator with ``lockstep:=false`` (a wall timer integrating the
 latest effort) and the controller with ``trigger:=timer``; the duration is the controller's
-time (the sum of its measured dt). The reference is started last, so its trajectory starts
-when the loop can follow it.
+time (the sum of its measured dt). The reference is started last; its trajectory starts at
+the first effort (its ``start_with_loop``), when the plant starts too.
 
 ``--record FILE`` starts the recorder node (``adaptive_rbf_control.nodes.recorder``) first and
 waits until it has subscribed to the loop's topics before any of them publishes. The recorder
@@ -55,6 +57,7 @@ from typing import Dict, List, Optional, Sequence
 from adaptive_rbf_control import cdr, factory, metrics
 from adaptive_rbf_control.config import ConfigError, load_scenario, Scenario
 from adaptive_rbf_control.nodes import common
+from adaptive_rbf_control.nodes.controller import EFFORT_INTERNAL
 import numpy as np
 import rclpy
 from rclpy.context import Context
@@ -153,7 +156,7 @@ def stop_processes(processes: Sequence[NodeProcess]) -> Dict[str, int]:
 
 class Watcher(Node):
     """
-    Collect the controller's internals and effort of one run.
+    Collect the controller's internals of one run.
 
     Parameters
     ----------
@@ -170,22 +173,19 @@ class Watcher(Node):
 
     """
 
-    def __init__(self, context: Context, steps: int, period_ns: int, n_inputs: int,
-                 realtime: bool, duration_s: float) -> None:
+    def __init__(self, context: Context, steps: int, period_ns: int, realtime: bool,
+                 duration_s: float) -> None:
         super().__init__('scenario_runner', context=context)
         self.steps = steps
         self.period_ns = period_ns
         self.realtime = realtime
         self.duration_s = duration_s
-        self.n_inputs = n_inputs
         self.names: Optional[List[str]] = None
         self.dt_index = 0
         self.internals: Optional[np.ndarray] = None
-        self.effort = np.full((steps, n_inputs), np.nan)
         self.have = np.zeros(steps, dtype=bool)
         self.rows: List[np.ndarray] = []
         self.stamps: List[int] = []  # realtime: the stamps of the ticks (ns)
-        self.efforts: List[np.ndarray] = []
         self.elapsed_s = 0.0
         self.first_wall: Optional[float] = None
         self.last_wall: Optional[float] = None
@@ -194,8 +194,6 @@ class Watcher(Node):
         # each topic would cost it more CPU than everything else it does (see cdr).
         self.internals_sub = self.create_subscription(
             JointState, 'controller/internals', self._on_internals, _WATCH_QOS, raw=True)
-        self.effort_sub = self.create_subscription(JointState, 'effort', self._on_effort,
-                                                   _WATCH_QOS, raw=True)
         self._placeholders = []
 
     def offer_topics(self) -> None:
@@ -237,22 +235,6 @@ class Watcher(Node):
             self.have[k] = True
             self.done = k == self.steps - 1
 
-    def _on_effort(self, data: bytes) -> None:
-        try:
-            msg = cdr.joint_state(data)
-        except cdr.CdrError:
-            return
-        effort = np.array(msg.effort)
-        if effort.size != self.n_inputs:
-            return
-        if self.realtime:
-            if not self.done and self.names is not None:
-                self.efforts.append(effort)
-            return
-        k = self._index(msg)
-        if 0 <= k < self.steps:
-            self.effort[k] = effort
-
     @property
     def ticks(self) -> int:
         """Return the number of ticks received."""
@@ -272,14 +254,12 @@ def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bo
     names = watcher.names or []
     if realtime:
         internals = np.array(watcher.rows).reshape(-1, len(names))
-        effort = np.array(watcher.efforts).reshape(-1, plant.n_inputs)
         dt = internals[:, names.index('dt')] if len(internals) else np.empty(0)
         t = np.cumsum(dt) - (dt[0] if len(dt) else 0.0)
         stamps = np.array(watcher.stamps, dtype=np.int64)
         gap_s = float(np.diff(stamps).max()) / common.NS_PER_S if len(stamps) > 1 else 0.0
     else:
         internals = watcher.internals[watcher.have]
-        effort = watcher.effort[watcher.have]
         t = np.nonzero(watcher.have)[0] * (period_ns / common.NS_PER_S)
         dt = internals[:, names.index('dt')]
         gap_s = period_ns / common.NS_PER_S
@@ -291,6 +271,7 @@ def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bo
     after = t >= after_s
     wall_s = (watcher.last_wall - watcher.first_wall) if watcher.first_wall else 0.0
     compute = internals[:, names.index('compute_time')]
+    effort = internals[:, [names.index(EFFORT_INTERNAL % name) for name in plant.input_names]]
     finite_effort = effort[np.all(np.isfinite(effort), axis=1)]
     return {
         'scenario': scenario.name,
@@ -363,9 +344,7 @@ class ScenarioRun:
         self.stop = common.StopRequest()
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        plant = factory.make_plant(scenario.plant)
-        self.watcher = Watcher(self.context, self.steps, self.period_ns, plant.n_inputs,
-                               realtime, duration_s)
+        self.watcher = Watcher(self.context, self.steps, self.period_ns, realtime, duration_s)
         self.executor = common.make_executor(self.context)
         self.executor.add_node(self.watcher)
 
@@ -419,10 +398,12 @@ class ScenarioRun:
             self._spin_until(lambda: all(watcher.subscribed(topic, 'recorder')
                                          for topic in _RECORDED_TOPICS),
                              'the recorder to subscribe')
-        controller_ready = (lambda: watcher.internals_sub.get_publisher_count() > 0
-                            and watcher.effort_sub.get_publisher_count() > 0)
+
+        def controller_ready() -> bool:
+            return watcher.internals_sub.get_publisher_count() > 0
+
         if self.realtime:
-            # The reference comes last: its time starts when its first subscriber appears.
+            # The reference comes last; it holds y_d(0) until the first effort closes the loop.
             self._start('controller', commands['controller'])
             self._start(simulator, commands[simulator])
             self._spin_until(lambda: controller_ready() and watcher.subscribed(

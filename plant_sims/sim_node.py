@@ -7,26 +7,33 @@ Run one on a scenario file, or with no arguments (the plant's default start)::
 
 Topics (relative names): publishes ``state`` (sensor_msgs/JointState: name = the plant's
 joints, position and velocity from ``plant.to_joint_state``, effort = the effort being applied,
-stamped with the simulation time of the sample), in lockstep ``/clock`` (rosgraph_msgs/Clock),
-and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and at once when the effort
-watchdog trips or clears; subscribes ``effort`` (sensor_msgs/JointState, effort = u).
+stamped with the simulation time of the sample), in lockstep ``/clock`` (rosgraph_msgs/Clock,
+every few steps: ``clock_rate_hz``), and ``/diagnostics`` (diagnostic_msgs/DiagnosticArray)
+at 1 Hz and at once when the effort watchdog trips or clears; subscribes ``effort``
+(sensor_msgs/JointState, effort = u).
 
 Notes
 -----
-Lockstep (``lockstep: true``, the default). The simulator owns simulated time: at step k it
-publishes the state stamped t_k = k * period (integer nanoseconds) and ``/clock`` t_k, then
-waits for the effort stamped t_k; on it, it integrates one period with that effort held
-(:class:`plant_sims.integrator.Simulator`, RK4 substeps, disturbances) and moves on. Nothing is
-assumed about how long anyone takes: the run is deterministic and as fast as the loop goes.
-The state goes first because the step waits for the controller's answer to it; ``/clock``
-moves the other nodes' clocks, and the reference node answers it with the sample of the next
-step (see :mod:`adaptive_rbf_control.nodes.reference`), which is not needed before then. (A
-state that comes before its ``/clock`` is a period ahead of the controller's clock, within
-its ``stamp_tolerance_s``.)
+Lockstep (``lockstep: true``). The simulator owns simulated time: at step k it publishes the
+state stamped t_k = k * period (integer nanoseconds), then waits for the effort stamped t_k;
+on it, it integrates one period with that effort held (:class:`plant_sims.integrator.Simulator`,
+RK4 substeps, disturbances) and moves on. Nothing is assumed about how long anyone takes: the
+run is deterministic and as fast as the loop goes. Every round(rate_hz / clock_rate_hz) steps
+(from step 0) it also publishes ``/clock`` t_k, after the state, because the step waits for the
+controller's answer to the state only: ``/clock`` moves the other nodes' clocks, and the
+reference node answers it with the samples of the steps up to its look-ahead (see
+:mod:`adaptive_rbf_control.nodes.reference`), which are not needed before then. Simulators
+commonly publish their clock less often than they step; here it spares the other processes a
+message per step (measured on Example 1 with Theorem 2, 2 cores: 1.8e3 steps/s with /clock
+every step, 2.2e3 every 10 steps; see :data:`adaptive_rbf_control.parameters.CLOCK_RATE_HZ`).
+In between, the other nodes' clocks stand at the last ``/clock``: the states run up to a
+/clock period (and, before their ``/clock`` comes, one more) ahead of the controller's clock,
+which its ``stamp_tolerance_s`` must allow, and a node that times itself on ``/clock`` (a
+timer of ROS time) sees time advance in /clock steps.
 Step 0 is published once the state has ``start_subscribers`` subscribers (or after
-:data:`START_WAIT_S`), and the
-pending step is published again every :data:`REPUBLISH_S` of wall time until its effort
-arrives, so a controller or reference that joins late starts the loop.
+:data:`START_WAIT_S`), and the pending step is published again, with its ``/clock``, every
+:data:`REPUBLISH_S` of wall time until its effort arrives, so a controller or reference that
+joins late starts the loop.
 
 Wall time (``lockstep: false``). A wall-clock timer at ``rate_hz`` integrates each period with
 the effort held (zero-order hold) and publishes the state stamped with the node's clock at the
@@ -65,7 +72,7 @@ import sys
 import time
 from typing import List, Optional
 
-from adaptive_rbf_control import factory, guards, parameters
+from adaptive_rbf_control import cdr, factory, guards, parameters
 from adaptive_rbf_control.config import ConfigError
 from adaptive_rbf_control.nodes import common
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -138,6 +145,7 @@ class SimulatorNode(Node):
         self._lockstep = values['lockstep']
         self._start_subscribers = values['start_subscribers']
         self._period_ns = self._simulator.period_ns
+        self._clock_steps = max(1, round(values['rate_hz'] / values['clock_rate_hz']))
         n_joints = len(plant.joint_names)
         # Kept serialized: each step writes the stamp and the values into the bytes.
         self._state_out = common.joint_state_serialized(
@@ -161,7 +169,10 @@ class SimulatorNode(Node):
 
         self._state_pub = self.create_publisher(JointState, 'state', common.PUBLISHER_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(JointState, 'effort', self._on_effort, common.LATEST_QOS)
+        # Raw: read from the bytes (cdr), an effort costs the loop's critical path about 13 us
+        # less than as a message object.
+        self.create_subscription(JointState, 'effort', self._on_effort, common.LATEST_QOS,
+                                 raw=True)
         steady = common.steady_clock()
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         if self._lockstep:
@@ -176,12 +187,13 @@ class SimulatorNode(Node):
             plant.name, 'lockstep' if self._lockstep else 'wall time', values['rate_hz'],
             values['effort_timeout_s'], values['safe_effort']))
 
-    def _publish_step(self) -> None:
-        """Publish the state and /clock of the current step, both stamped t_k."""
+    def _publish_step(self, clock: bool = False) -> None:
+        """Publish the state of the current step and, when due or ``clock``, /clock: t_k."""
         t_ns = self._simulator.t_ns
         self._publish_state(t_ns)
-        self._clock_out.set_stamp(t_ns)
-        self._clock_out.publish(self._clock_pub)
+        if clock or not self._simulator.step_index % self._clock_steps:
+            self._clock_out.set_stamp(t_ns)
+            self._clock_out.publish(self._clock_pub)
 
     def _publish_state(self, stamp_ns: int) -> None:
         position, velocity = self._simulator.joint_state()
@@ -195,24 +207,28 @@ class SimulatorNode(Node):
         self._state_out.publish(self._state_pub)
         self._published = time.monotonic()
 
-    def _effort_of(self, msg: JointState) -> Optional[np.ndarray]:
+    def _effort_of(self, msg: cdr.JointStateSample) -> Optional[np.ndarray]:
         """Return the message's effort, or None (counted, and say why) if it does not fit."""
         problem = self._effort_check.problem(msg.name, msg.effort)
         if problem is not None:
-            self._rejected_efforts += 1
-            self._last_rejection = problem
-            now = time.monotonic()
-            if now - self._refusal_logged >= REFUSAL_LOG_PERIOD_S:
-                self._refusal_logged = now
-                self.get_logger().error('effort refused: %s (%d so far)' % (
-                    problem, self._rejected_efforts))
+            self._refuse(problem)
             return None
         episode_ns = self._watchdog.feed(time.monotonic_ns())
         if episode_ns is not None:
             self.get_logger().info('effort again after %.3f s without: applying it' % (
                 episode_ns / common.NS_PER_S))
             self._publish_diagnostics()
-        return np.frombuffer(msg.effort, dtype=np.float64)
+        return np.array(msg.effort)
+
+    def _refuse(self, problem: str) -> None:
+        """Count and log (at most once a second) a refused effort."""
+        self._rejected_efforts += 1
+        self._last_rejection = problem
+        now = time.monotonic()
+        if now - self._refusal_logged >= REFUSAL_LOG_PERIOD_S:
+            self._refusal_logged = now
+            self.get_logger().error('effort refused: %s (%d so far)' % (
+                problem, self._rejected_efforts))
 
     def _advance(self, effort: np.ndarray) -> bool:
         """Integrate one period; on leaving the valid region, stop the simulation."""
@@ -224,12 +240,16 @@ class SimulatorNode(Node):
             return False
         return True
 
-    def _on_effort(self, msg: JointState) -> None:
+    def _on_effort(self, data: bytes) -> None:
         if self._failed:
             return
+        try:
+            msg = cdr.joint_state(data)
+        except cdr.CdrError as error:
+            self._refuse(str(error))
+            return
         if self._lockstep:
-            stamp = msg.header.stamp
-            if stamp.sec * common.NS_PER_S + stamp.nanosec != self._simulator.t_ns:
+            if msg.sec * common.NS_PER_S + msg.nanosec != self._simulator.t_ns:
                 return  # an effort for an earlier step, sent again
             effort = self._effort_of(msg)
             if effort is None or not self._advance(effort):
@@ -241,8 +261,7 @@ class SimulatorNode(Node):
         if effort is None:
             return
         self._latest[:] = effort
-        stamp = msg.header.stamp
-        self._latest_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+        self._latest_ns = msg.sec * common.NS_PER_S + msg.nanosec
         self._have_effort = True
         if self._waiting and self._latest_ns == self._published_ns:
             self._waiting = False
@@ -258,7 +277,7 @@ class SimulatorNode(Node):
                     or now - self._created > START_WAIT_S):
                 self._started = True
                 self._watchdog.feed(time.monotonic_ns())  # armed: step 0 awaits its effort
-                self._publish_step()
+                self._publish_step(clock=True)
             return
         if self._watchdog.check(time.monotonic_ns()):
             self.get_logger().warning(
@@ -267,7 +286,7 @@ class SimulatorNode(Node):
                     self._watchdog.timeout_ns / common.NS_PER_S))
             self._publish_diagnostics()
         if now - self._published > REPUBLISH_S:
-            self._publish_step()
+            self._publish_step(clock=True)
 
     def _on_wall_tick(self) -> None:
         if self._failed or not self._have_effort:

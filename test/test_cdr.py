@@ -59,6 +59,8 @@ def test_joint_trajectory_fields_round_trip(stamp, frame_id, joint_names, points
     assert len(sample.points) == len(points)
     for got, sent in zip(sample.points, points):
         assert all(same(a, b) for a, b in zip(got, sent[:4]))
+    assert sample.times_from_start == tuple(sec * 1_000_000_000 + nanosec
+                                            for *_, (sec, nanosec) in points)
 
 
 @given(stamp=stamps)

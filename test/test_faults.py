@@ -170,6 +170,21 @@ def test_guards_say_what_is_wrong():
     assert effort.problem(['u'], [1.0]) is None
     assert 'not the inputs' in effort.problem(['v'], [1.0])
     assert 'NaN or Inf' in effort.problem(['u'], [math.inf])
+    trajectory = guards.TrajectoryCheck(('x',), 3, 3)
+    point = ((0.5,), (0.0,), (0.0,), ())
+    assert trajectory.problem(['x'], [point], [0]) is None
+    assert trajectory.problem(['x'], [point] * 3, [0, 10, 20]) is None
+    assert 'not the outputs' in trajectory.problem(['y'], [point], [0])
+    assert '1 to 3 points' in trajectory.problem(['x'], [], [])
+    assert '1 to 3 points' in trajectory.problem(['x'], [point] * 4, [0, 1, 2, 3])
+    assert 'strictly increasing' in trajectory.problem(['x'], [point] * 2, [0, 0])
+    assert 'strictly increasing' in trajectory.problem(['x'], [point], [-1])
+    assert 'first 2 derivatives' in trajectory.problem(['x'], [((0.5,), (0.0,), (), ())], [0])
+    # Every point is checked, not only the first.
+    assert 'point 1 has NaN or Inf' in trajectory.problem(
+        ['x'], [point, ((0.5,), (math.nan,), (0.0,), ())], [0, 10])
+    assert 'point 2 has field lengths' in trajectory.problem(
+        ['x'], [point, point, ((0.5,), (0.0,), (0.0,), (0.0,))], [0, 10, 20])
     stamps = guards.StampCheck(100)
     assert 'ahead of the clock' in stamps.problem(1101, 1000)
     assert stamps.problem(1100, 1000) is None

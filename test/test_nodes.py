@@ -153,7 +153,7 @@ def test_defaults_loop_runs_and_stops_cleanly(node_processes, probe):
     probe.spin_until(lambda: len(probe.internals) >= 500 and probe.efforts and probe.states,
                      '500 ticks of the loop')
     names = tuple(probe.internals[-1].name)
-    assert names == THEOREM2_INTERNALS + LOOP_INTERNALS
+    assert names == THEOREM2_INTERNALS + LOOP_INTERNALS + ('effort_u',)
     assert all(math.isfinite(v) for v in probe.internals[-1].position)
     assert abs(probe.latest('e')) < 0.5, 'the default loop does not track y_d = sin(2 pi t)'
     assert probe.efforts[-1].name == ['u'] and len(probe.efforts[-1].effort) == 1
@@ -288,16 +288,28 @@ def _clock(t_ns: int) -> Clock:
     return msg
 
 
-def test_reference_publishes_a_period_ahead_of_clock(node_processes, probe):
-    """
-    With sim time the reference answers ``/clock`` t_k with its sample of t_k + period.
+def _points(msg):
+    """Return [(instant ns, [positions, velocities, accelerations])] of a reference message."""
+    return [(_stamp_ns(msg) + common.to_ns(point.time_from_start),
+             [list(point.positions), list(point.velocities), list(point.accelerations)])
+            for point in msg.points]
 
-    A ``/clock`` it did not foresee (the first, a jump, a restart from t = 0, the same one
-    again) gets its own sample first; a step of another period turns the look-ahead off, with
-    an error. The values are the reference's sample at the stamp, exactly.
+
+def test_reference_publishes_ahead_of_clock(node_processes, probe):
     """
+    With sim time the reference answers ``/clock`` t with the samples up to t + look-ahead.
+
+    Each message holds the samples not published yet, a period apart (header.stamp = the first
+    one's instant, time_from_start relative to it). A ``/clock`` it did not foresee (the first,
+    a jump, a restart from t = 0, the same one again) gets the samples from its own on; a step
+    of another period turns the look-ahead off, with an error. The values are the reference's
+    samples at their instants, exactly.
+    """
+    period = PERIOD_NS
+    look_ahead = 4  # periods
     reference_node = node_processes('reference', *REFERENCE, '--ros-args', '-p',
-                                    'use_sim_time:=true')
+                                    'use_sim_time:=true', '-p',
+                                    'look_ahead_s:=%r' % (look_ahead * period / 1e9))
     received = []
     subscription = probe.node.create_subscription(
         JointTrajectory, 'reference', received.append,
@@ -308,42 +320,107 @@ def test_reference_publishes_a_period_ahead_of_clock(node_processes, probe):
                      and subscription.get_publisher_count() > 0, 'the reference node')
     values = parameters.validate(parameters.REFERENCE, {})
     reference = factory.make_reference(values, factory.make_plant(values['plant']))
-    period = PERIOD_NS
-    expected = [(0, [0, period]),  # the first /clock: its own sample, then the next
-                (period, [2 * period]), (2 * period, [3 * period]),
-                (7 * period, [7 * period, 8 * period]),  # a jump
-                (0, [0, period]),  # a simulator restarted from t = 0
-                (0, [0, period]),  # the pending step sent again
-                (period, [2 * period]),
+
+    def steps(first, last):
+        return list(range(first * period, (last + 1) * period, period))
+
+    expected = [(0, steps(0, 4)),  # the first /clock: its own sample, up to the look-ahead
+                (2 * period, steps(5, 6)),  # foreseen: what is new only
+                (4 * period, steps(7, 8)),
+                (5 * period, steps(9, 9)),
+                (20 * period, steps(20, 24)),  # a jump beyond what was published
+                (0, steps(0, 4)),  # a simulator restarted from t = 0
+                (0, steps(0, 4)),  # the pending step sent again
+                (period, steps(5, 5)),
                 (5 * period // 2, [5 * period // 2]),  # 1.5 periods: another rate
                 (4 * period, [4 * period])]
-    for t_ns, stamps in expected:
+    for t_ns, instants in expected:
         count = len(received)
         clock.publish(_clock(t_ns))
         probe.spin_until(lambda: len(received) > count, 'the answer to /clock %d ns' % t_ns,
                          10.0)
         probe.spin_for(QUIET_S)
         answer = received[count:]
-        assert [_stamp_ns(msg) for msg in answer] == stamps, t_ns
-        for msg in answer:
-            point, = msg.points
-            sample = reference.sample(factory.seconds(_stamp_ns(msg)))
-            assert [list(point.positions), list(point.velocities),
-                    list(point.accelerations)] == sample.T.tolist(), _stamp_ns(msg)
-    assert 'not a whole number of periods' in reference_node.stderr()
+        assert len(answer) == 1, [_points(msg) for msg in answer]
+        points = _points(answer[0])
+        assert [instant for instant, _ in points] == instants, t_ns
+        for instant, fields in points:
+            assert fields == reference.sample(factory.seconds(instant)).T.tolist(), instant
+    log = reference_node.stderr()
+    assert 'came after the samples published ahead' in log
+    assert 'not a whole number of periods' in log
     _assert_clean_exit(reference_node, reference_node.stop())
+
+
+def _sine_t_ns(msg) -> int:
+    """Return t (ns, in [0, 1 s)) of the default y_d = sin(2 pi t) from its y_d and y_d'."""
+    point, = msg.points
+    turns = math.atan2(point.positions[0], point.velocities[0] / (2.0 * math.pi)) / (2 * math.pi)
+    return round((turns % 1.0) * common.NS_PER_S)
+
+
+def _subscribes(probe: Probe, topic: str, node_name: str) -> bool:
+    return any(info.node_name == node_name
+               for info in probe.node.get_subscriptions_info_by_topic(topic))
+
+
+def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
+    """
+    In wall time the reference holds y_d(0) until the first ``effort``, then t counts from it.
+
+    The test is the controller: a subscriber of ``reference`` long before it publishes an
+    effort. Every sample stamped before the effort came is y_d(0) exactly; every later one is
+    y_d(stamp - t_0) with one t_0, between the effort's publication and its arrival (a DDS hop).
+    The ``effort`` subscription goes once the trajectory runs. With ``start_with_loop: false``
+    the trajectory starts at the first subscriber, without any effort.
+    """
+    reference_node = node_processes('reference', *REFERENCE)
+    received = []
+    subscription = probe.node.create_subscription(
+        JointTrajectory, 'reference', received.append,
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    effort = probe.node.create_publisher(JointState, 'effort', common.PUBLISHER_QOS)
+    probe.spin_until(lambda: len(received) >= 300, '300 samples before any effort')
+    held = [(list(m.points[0].positions), list(m.points[0].velocities)) for m in received]
+    assert held == [([0.0], [2.0 * math.pi])] * len(held), 'y_d moved before the loop closed'
+    probe.spin_until(lambda: _subscribes(probe, '/effort', 'reference'), 'its effort reader')
+
+    count = len(received)
+    sent_ns = time.time_ns()
+    effort.publish(JointState(name=['u'], effort=[0.0]))
+    probe.spin_until(lambda: len(received) >= count + 300, '300 samples after the effort')
+    # Read within the first second, where t maps to y_d one to one.
+    moving = [m for m in received[count:] if m.points[0].positions[0] != 0.0]
+    starts = {_stamp_ns(m) - _sine_t_ns(m) for m in moving[:200]}
+    assert len(moving) >= 200 and max(starts) - min(starts) <= 1000, sorted(starts)
+    start_ns = min(starts)
+    assert sent_ns <= start_ns <= sent_ns + 0.5 * common.NS_PER_S, (start_ns - sent_ns)
+    assert all(m.points[0].positions[0] == 0.0 for m in received if _stamp_ns(m) < start_ns)
+    probe.spin_until(lambda: not _subscribes(probe, '/effort', 'reference'),
+                     'the effort subscription to go', 10.0)
+    _assert_clean_exit(reference_node, reference_node.stop())
+
+    probe.spin_until(lambda: subscription.get_publisher_count() == 0, 'the node to go', 10.0)
+    started_ns = time.time_ns()
+    free = node_processes('reference_free', *REFERENCE, '--ros-args', '-p',
+                          'start_with_loop:=false')
+    probe.spin_until(lambda: any(m.points[0].positions[0] != 0.0 for m in received
+                                 if _stamp_ns(m) > started_ns), 'y_d to move without an effort')
+    assert not _subscribes(probe, '/effort', 'reference')
+    _assert_clean_exit(free, free.stop())
 
 
 def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_processes, probe):
     """
     Sim time, trigger state: the state of t_k is computed with the reference of t_k.
 
-    The test is the simulator and the reference node. Each reference comes a period ahead,
-    before the state of the step before (the first two back to back); once the state comes
-    first. y_d of each reference is its state's x (and y_d' its x'), so e = e' = 0 exactly with
-    the right reference only. The controller's clock (no /clock at first, then one a step
-    late) is two periods behind the newest reference, with ``stamp_tolerance_s`` one period:
-    nothing may be refused. A step sent again (a reference behind the latest) is not refused.
+    The test is the simulator and the reference node. The references come ahead, before the
+    state of the step before, some several in one message (each point at the stamp + its
+    time_from_start; the first two so); once the state comes first. y_d of each reference is
+    its state's x (and y_d' its x'), so e = e' = 0 exactly with the right reference only. The
+    controller's clock (no /clock at first, then one a step late) is two periods behind the
+    newest reference, with ``stamp_tolerance_s`` one period: nothing may be refused. Steps
+    sent again (points held or passed) are not refused.
     """
     controller = node_processes('controller', *CONTROLLER, '--ros-args', '-p',
                                 'use_sim_time:=true', '-p', 'trigger:=state', '-p',
@@ -360,12 +437,16 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
     def x(k):
         return [0.5 + 0.1 * k], [-0.2 * k]
 
-    def reference(k):
-        position, velocity = x(k)
-        point = JointTrajectoryPoint(positions=position, velocities=velocity,
-                                     accelerations=[0.0])
-        reference_pub.publish(_stamped(JointTrajectory(joint_names=['x'], points=[point]),
-                                       k * PERIOD_NS))
+    def reference(*steps):
+        points = []
+        for k in steps:
+            position, velocity = x(k)
+            point = JointTrajectoryPoint(positions=position, velocities=velocity,
+                                         accelerations=[0.0])
+            point.time_from_start.nanosec = (k - steps[0]) * PERIOD_NS
+            points.append(point)
+        reference_pub.publish(_stamped(JointTrajectory(joint_names=['x'], points=points),
+                                       steps[0] * PERIOD_NS))
 
     def state(k):
         position, velocity = x(k)
@@ -378,8 +459,7 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
     def ticked(k):
         probe.spin_until(lambda: ticks(k), 'the tick of step %d' % k, 10.0)
 
-    reference(0)
-    reference(1)
+    reference(0, 1)
     state(0)
     ticked(0)
     for k in (1, 2):
@@ -397,16 +477,14 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
     state(4)
     probe.spin_for(QUIET_S)
     assert not ticks(4), 'computed without the reference of its stamp'
-    reference(4)
+    reference(4, 5)
     ticked(4)
     # Step 4 sent again, as a lockstep simulator and the reference node do after 0.5 s.
-    reference(3)
-    reference(4)
+    reference(4, 5)
     state(4)
     probe.spin_until(lambda: sum(_stamp_ns(m) == 4 * PERIOD_NS for m in probe.efforts) == 2,
                      'the effort of step 4 sent again', 10.0)
     clock.publish(_clock(4 * PERIOD_NS))
-    reference(5)
     state(5)
     ticked(5)
     probe.spin_for(QUIET_S)
@@ -415,6 +493,8 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
         values = dict(zip(message.name, message.position))
         assert values['e'] == 0.0 and values['e_dot'] == 0.0, (_stamp_ns(message), values)
         assert values['dt'] == 0.001 and values['rejected_messages'] == 0.0, values
+        assert [values['effort_u']] == list(next(
+            m.effort for m in probe.efforts if _stamp_ns(m) == _stamp_ns(message)))
     _assert_clean_exit(controller, controller.stop())
 
 

@@ -44,8 +44,24 @@ def stamped(message, k: int):
     return message
 
 
-def write_run(path, scale: float = 1.0) -> None:
-    """Write the synthetic run (see the module notes) with the error scaled by ``scale``."""
+def reference_point(k: int) -> JointTrajectoryPoint:
+    """Return y_d = sin(2 pi t) and its derivatives at tick k, time_from_start 0."""
+    t = k / RATE_HZ
+    point = JointTrajectoryPoint()
+    point.positions = [math.sin(2 * math.pi * t)]
+    point.velocities = [2 * math.pi * math.cos(2 * math.pi * t)]
+    point.accelerations = [0.0]
+    return point
+
+
+def write_run(path, scale: float = 1.0, chunk: int = 1) -> None:
+    """
+    Write the synthetic run (see the module notes) with the error scaled by ``scale``.
+
+    ``chunk`` > 1 sends the reference as the reference node does in lockstep: every ``chunk``
+    ticks one message of the samples of the next ``chunk`` ticks, each point at the stamp +
+    its time_from_start.
+    """
     with RecordingWriter(path, chunk_size=1 << 20) as writer:
         for topic, type_name in (('/state', 'sensor_msgs/msg/JointState'),
                                  ('/effort', 'sensor_msgs/msg/JointState'),
@@ -64,13 +80,14 @@ def write_run(path, scale: float = 1.0) -> None:
             t = k / RATE_HZ
             log = WALL0 + k * 1_000_000
             desired, e = math.sin(2 * math.pi * t), error_at(t, scale)
-            reference = stamped(JointTrajectory(), k)
-            reference.joint_names = ['x']
-            point = JointTrajectoryPoint()
-            point.positions = [desired]
-            point.velocities = [2 * math.pi * math.cos(2 * math.pi * t)]
-            point.accelerations = [0.0]
-            reference.points = [point]
+            reference = None
+            if k % chunk == 0:
+                reference = stamped(JointTrajectory(), k)
+                reference.joint_names = ['x']
+                for j in range(chunk):
+                    point = reference_point(k + j)
+                    point.time_from_start.nanosec = j * 1_000_000
+                    reference.points.append(point)
             state = stamped(JointState(), k)
             state.name, state.position, state.velocity = ['x'], [desired - e], [0.0]
             effort = stamped(JointState(), k)
@@ -82,7 +99,8 @@ def write_run(path, scale: float = 1.0) -> None:
             for topic, message, offset in (('/reference', reference, 0), ('/state', state, 1),
                                            ('/controller/internals', internals, 2),
                                            ('/effort', effort, 3)):
-                writer.write(topic, serialize_message(message), log + offset * 1000)
+                if message is not None:
+                    writer.write(topic, serialize_message(message), log + offset * 1000)
             if k == 6 * RATE_HZ:
                 event = ParameterEvent(node='/controller')
                 change = Parameter(name='kv')
@@ -133,6 +151,30 @@ def test_metrics_of_a_run_with_known_answers(runs):
     wider = replay.analyze(replay.load(runs[0]), band=0.02)
     assert wider['disturbances'][0]['settling_time_s'] == pytest.approx(
         DECAY_S * math.log(STEP / 0.02), abs=1e-3)
+
+
+def test_references_of_several_points_are_read_point_by_point(runs, tmp_path):
+    """A message of several samples gives a row per point, at stamp + time_from_start."""
+    chunked = tmp_path / 'chunked.mcap'
+    write_run(chunked, chunk=10)
+    one, several = (replay.load(path).series['reference'] for path in (runs[0], chunked))
+    assert len(several.t) == len(one.t) == DURATION_S * RATE_HZ
+    assert np.array_equal(several.t, one.t)
+    assert several.values.keys() == one.values.keys()
+    for name, values in one.values.items():
+        assert np.array_equal(several.values[name], values), name
+    # Decoded from the schema (a big-endian recording), the same rows.
+    message = stamped(JointTrajectory(joint_names=['x']), 5)
+    for j in range(3):
+        message.points.append(reference_point(5 + j))
+        message.points[-1].time_from_start.nanosec = j * 1_000_000
+    read = replay._read_joint_trajectory(serialize_message(message), {})
+    decoded = replay._from_decoded('reference', message)
+    assert [row[0] for row in read] == [row[0] for row in decoded]
+    assert [row[0] for row in read] == pytest.approx([0.005, 0.006, 0.007], abs=1e-12)
+    for (_, names, arrays), (_, decoded_names, decoded_arrays) in zip(read, decoded):
+        assert names == decoded_names == ('x',)
+        assert all(np.array_equal(arrays[f], decoded_arrays[f]) for f in arrays)
 
 
 def test_command_line(runs, tmp_path, capsys):

@@ -163,10 +163,6 @@ class SerializedMessage:
         """Write integer nanoseconds into the stamp."""
         struct.pack_into('<iI', self.buffer, self._stamp_offset, *divmod(t_ns, NS_PER_S))
 
-    def copy_stamp(self, stamp: Time) -> None:
-        """Write a ``builtin_interfaces/Time`` into the stamp."""
-        struct.pack_into('<iI', self.buffer, self._stamp_offset, stamp.sec, stamp.nanosec)
-
     def publish(self, publisher) -> None:
         """Publish the message's current bytes."""
         publisher.publish(bytes(self.buffer))

@@ -8,12 +8,14 @@ Run it on a scenario file, or with no arguments for Example 1 with Theorem 2::
 Topics (relative names, so a namespace or a remap moves the whole loop):
 
 - subscribes ``state`` (sensor_msgs/JointState, the plant's joints) and ``reference``
-  (trajectory_msgs/JointTrajectory, one point: y_d and its derivatives);
+  (trajectory_msgs/JointTrajectory: points of y_d and its derivatives, each at header.stamp +
+  its time_from_start);
 - publishes ``effort`` (sensor_msgs/JointState: name = the plant's inputs, effort = u, stamped
   with the stamp of the state it was computed from), ``controller/internals``
   (sensor_msgs/JointState: name = the law's internals (e, r, u1, u2, f_hat, g_hat, weight
-  norms, ...) then ``dt``, ``compute_time``, ``missed_ticks``, ``late_ticks``,
-  ``rejected_messages``; position = their values) every tick, and ``/diagnostics``
+  norms, ...) then ``dt``, ``compute_time``, ``compute_cpu_time``, ``missed_ticks``,
+  ``late_ticks``, ``rejected_messages`` and ``effort_<input>`` for each of the plant's inputs
+  (the effort published); position = their values) every tick, and ``/diagnostics``
   (diagnostic_msgs/DiagnosticArray) at 1 Hz and at once when the watchdog trips or clears;
 - service ``~/reset_adaptation`` (std_srvs/Trigger): the initial weights, at the next tick.
 
@@ -28,16 +30,18 @@ with the reference stamped exactly as the state, once both are in (whichever arr
 triggers): with a lockstep simulator, that is one tick per simulated period, exactly, and the
 loop gives the offline runner's numbers (the same calls on the same doubles: the state through
 ``plant.from_joint_state``, the reference as published, dt from :func:`factory.tick_dt` of the
-state stamps, t = stamp in seconds). The reference node publishes each step's sample on the
-``/clock`` of the step before (:mod:`adaptive_rbf_control.nodes.reference`), so the sample is
-usually in before its state and a step waits for two DDS hops in series (state, effort), not
-three (/clock, reference, then effort). The controller therefore holds the last
-:data:`HELD_REFERENCES` references by stamp (as the arrays the law takes, made on arrival, off
-the critical path too), and its reference subscription keeps as many messages: a reference
-and the next one come back to back after a ``/clock`` the reference did not foresee, and a
-keep-last-1 reader would drop the one the pending state needs. In wall time it computes at
-once, with the latest reference. A repeated state stamp (the simulator waiting for an effort)
-re-sends the effort computed for it.
+state stamps, t = stamp in seconds). The reference node publishes the samples of the next
+steps ahead, several in a message, on the simulator's ``/clock``
+(:mod:`adaptive_rbf_control.nodes.reference`), so a step's sample is usually in before its
+state and a step waits for two DDS hops in series (state, effort), not three (/clock,
+reference, then effort). The controller therefore holds every point by its instant (stamp +
+time_from_start; as the arrays the law takes, made on arrival, off the critical path too),
+drops those before the latest state, and holds at most :data:`MAX_REFERENCE_POINTS`. Its
+reference subscription keeps :data:`REFERENCE_DEPTH` messages: two come back to back after a
+``/clock`` the reference did not foresee, and a keep-last-1 reader would drop the one the
+pending state needs. In wall time it computes at once, with the latest reference (its first
+point). A repeated state stamp (the simulator waiting for an effort) re-sends the effort
+computed for it.
 
 ``trigger: timer`` computes on a fixed-rate timer of the node's clock (a monotonic clock in
 wall time, or ``/clock``) from the latest state and reference (with ``use_sim_time``, the
@@ -59,16 +63,18 @@ once, at start, so its parameters are all fixed while it runs.
 
 Faults. A ``state`` or ``reference`` message is checked before any of it is used
 (:mod:`adaptive_rbf_control.guards`): the plant's joint (output) names in order, one value per
-joint (output and derivative the law needs), no NaN or Inf, a stamp no further than
-``stamp_tolerance_s`` ahead of the node's clock and not behind the last accepted one; with
-``use_sim_time`` a reference may be one period further ahead (it is published a period early,
-and can come before the controller's own ``/clock`` of the step before). A reference with the
-stamp of one held, behind the latest, is the reference node sending a step again (the
-simulator re-sent a pending step, for a node that joined late): it is dropped unread and not
-counted. A refused message is counted (``rejected_states``, ``rejected_references`` in the
-diagnostics, ``rejected_messages`` in the internals), logged (at most once a second) and
-dropped: the tick uses the last valid one, so nothing of it reaches the weights or the
-effort. A tick the law
+joint (output and derivative the law needs) in every point of a reference, no NaN or Inf,
+a stamp (a reference's last point's instant) no further than ``stamp_tolerance_s`` ahead of the
+node's clock and not behind the last accepted one; with ``use_sim_time`` a reference may be
+one period further ahead. (With a lockstep simulator the node's clock stands at the last
+``/clock``, which comes every few steps: the states and the reference's points run ahead of
+it by the simulator's /clock period and the reference's look-ahead, well within the default
+tolerance.) Points of a reference at instants held or already passed are the reference node
+sending steps again (the simulator re-sent a pending step, for a node that joined late): they
+are skipped, not counted. A refused message is counted (``rejected_states``,
+``rejected_references`` in the diagnostics, ``rejected_messages`` in the internals), logged
+(at most once a second) and dropped: the tick uses the last valid one, so nothing of it
+reaches the weights or the effort. A tick the law
 itself refuses (``NonFiniteInput``, e.g. g(x) = 0) is counted in ``rejected_ticks`` and
 answered with the safe effort; the weights stay as they were.
 
@@ -76,13 +82,20 @@ The safe effort (``safe_effort``) is zero (0 clipped into the effort limits) or 
 effort computed). With no valid state or reference for ``state_timeout_s`` (wall time, since
 the last valid one arrived) the watchdog trips: in wall time every tick publishes the safe
 effort instead of computing (``trigger: state``: a steady timer does, at twice the timeout's
-rate), so the weights are frozen; the episode is logged once and reported on
+rate), so the weights are frozen; but not before the first effort computed, as there is no
+command to replace then, and a simulator resting until its first effort would start on it
+(measured: a state stall at start-up let the plant run open loop before the loop closed); the
+episode is logged once and reported on
 ``/diagnostics`` (ERROR). When valid input comes again the loop resumes at once, the first
-tick with the nominal dt. With ``use_sim_time`` nothing is published: a simulator in lockstep
+tick with the nominal dt. With ``use_sim_time`` a reference held for the state's instant counts
+as a valid reference coming (the reference node sends the samples of several steps at once).
+With ``use_sim_time`` nothing is published: a simulator in lockstep
 integrates nothing without an effort, and a safe effort would be taken as the answer to its
 pending step; the stall is only reported (WARN). A trip also forgets the last accepted stamps
-and the held references, so a simulator restarted from t = 0 is followed. The safe effort is
-published once more when the node stops.
+and the held references, so a simulator restarted from t = 0 is followed, and makes the next
+tick's dt the nominal period; it keeps the stamp computed last, so that a step the simulator
+sends again after a stall (its effort was lost) is answered with the same effort, not computed
+a second time. The safe effort is published once more when the node stops.
 
 """
 
@@ -93,7 +106,7 @@ import sys
 import time
 from typing import Dict, List, Optional, Tuple
 
-from adaptive_rbf_control import factory, guards, parameters
+from adaptive_rbf_control import cdr, factory, guards, parameters
 from adaptive_rbf_control.config import ConfigError
 from adaptive_rbf_control.nodes import common
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -107,17 +120,26 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-#: Appended to the law's internal names in ``controller/internals``.
-LOOP_INTERNALS = ('dt', 'compute_time', 'missed_ticks', 'late_ticks', 'rejected_messages')
+#: Appended to the law's internal names in ``controller/internals``, then
+#: :data:`EFFORT_INTERNAL` of each of the plant's inputs. ``compute_time`` is wall time from
+#: the start of the tick's work to the effort published, ``compute_cpu_time`` the thread's CPU
+#: time over the same span: compute time beyond it is time the thread was preempted.
+LOOP_INTERNALS = ('dt', 'compute_time', 'compute_cpu_time', 'missed_ticks', 'late_ticks',
+                  'rejected_messages')
+#: The internal carrying the effort published on an input (so a watcher needs no ``effort``
+#: subscription of its own: each reader of ``effort`` costs the loop's publish).
+EFFORT_INTERNAL = 'effort_%s'
 DIAGNOSTICS_PERIOD_S = 1.0
 #: Refusals are logged at most this often: rclpy's logger costs about 0.5 ms a call (it
 #: inspects the caller's frame), even when its own throttle then drops the message.
 REFUSAL_LOG_PERIOD_S = 1.0
 # How long the final safe effort may take to be acknowledged before the node goes.
 FINAL_EFFORT_ACK_S = 0.5
-#: With ``use_sim_time``, how many references are held by stamp: the state's and the next one
-#: are in use in lockstep, the others are slack.
-HELD_REFERENCES = 4
+#: With ``use_sim_time``, how many reference messages the subscription keeps (see the notes).
+REFERENCE_DEPTH = 4
+#: The most reference points held by instant, and in one message: 1 s at 10 kHz, far beyond
+#: what the stamp check lets through (``stamp_tolerance_s`` ahead of the clock).
+MAX_REFERENCE_POINTS = 16384
 
 
 def _plain(value):
@@ -188,8 +210,8 @@ class ControllerNode(Node):
         self._held = self._safe.copy()
         self._state_check = guards.JointStateCheck(plant.joint_names)
         # Reference columns the law needs: y_d^(0..order) (the PID uses y_d and y_d').
-        self._reference_check = guards.TrajectoryCheck(plant.output_names,
-                                                       getattr(controller, 'order', 1) + 1)
+        self._reference_check = guards.TrajectoryCheck(
+            plant.output_names, getattr(controller, 'order', 1) + 1, MAX_REFERENCE_POINTS)
         tolerance_ns = round(values['stamp_tolerance_s'] * common.NS_PER_S)
         self._state_stamps = guards.StampCheck(tolerance_ns)
         self._reference_stamps = guards.StampCheck(
@@ -206,22 +228,26 @@ class ControllerNode(Node):
         self._effort_out = common.joint_state_serialized(plant.input_names,
                                                          effort=plant.n_inputs)
         self._effort = self._effort_out.views[2]
+        loop_names = LOOP_INTERNALS + tuple(EFFORT_INTERNAL % name for name in plant.input_names)
         self._internals_out = common.joint_state_serialized(
-            names + LOOP_INTERNALS, position=len(names) + len(LOOP_INTERNALS))
+            names + loop_names, position=len(names) + len(loop_names))
         self._internals = self._internals_out.views[0]
-        # Where the loop internals (dt, compute_time, ...) sit in the serialized bytes.
+        # Where the loop internals (dt, compute_time, ..., the effort) sit in the bytes.
         self._loop_offset = self._internals_out.offsets[0] + 8 * len(names)
+        self._pack_loop = struct.Struct('<%dd' % len(loop_names)).pack_into
         self._reference_arrays = {}  # order -> preallocated (m, order + 1) reference array
 
-        self._state_msg: Optional[JointState] = None
+        self._state_msg: Optional[cdr.JointStateSample] = None
         self._state_ns = -1
-        self._reference_msg: Optional[JointTrajectory] = None  # the latest
+        # The latest reference's first point, (positions, velocities, ...), and its instant.
+        self._reference_point: Optional[Tuple[Tuple[float, ...], ...]] = None
         self._reference_ns = -1
-        # Sim time: the latest references by stamp, oldest first (stamps never go back), as
+        # Sim time: the reference points by instant, oldest first (instants never go back), as
         # arrays ready for the law: made when they come, off the loop's critical path.
         self._held_references: Dict[int, np.ndarray] = {}
-        self._computed_ns: Optional[int] = None
-        self._previous_ns: Optional[int] = None
+        self._held_until_ns = -1  # the latest instant held so far
+        self._computed_ns: Optional[int] = None  # trigger state: the stamp computed last
+        self._previous_ns: Optional[int] = None  # the last tick, for dt (None: nominal)
         self._first_tick_ns: Optional[int] = None
         self._pending_gains = None
         self._pending_reset = False
@@ -237,14 +263,19 @@ class ControllerNode(Node):
         self._internals_pub = self.create_publisher(JointState, 'controller/internals',
                                                     common.PUBLISHER_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(JointState, 'state', self._on_state, common.LATEST_QOS)
+        # Raw, as the reference: read from the bytes, a state costs the loop's critical path
+        # about 13 us less than as a message object (measured: 6 against 19 us).
+        self.create_subscription(JointState, 'state', self._on_state, common.LATEST_QOS,
+                                 raw=True)
         reference_qos = common.LATEST_QOS
         if self._sim_time:
-            reference_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HELD_REFERENCES,
+            reference_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REFERENCE_DEPTH,
                                        reliability=ReliabilityPolicy.RELIABLE,
                                        durability=DurabilityPolicy.VOLATILE)
+        # Raw: a message of many points read from its bytes (cdr) costs far less than as
+        # message objects.
         self.create_subscription(JointTrajectory, 'reference', self._on_reference,
-                                 reference_qos)
+                                 reference_qos, raw=True)
         self.create_service(Trigger, '~/reset_adaptation', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if self._trigger == 'timer':
@@ -269,9 +300,13 @@ class ControllerNode(Node):
         """Return the node's clock (ROS time: system time, or /clock) in nanoseconds."""
         return self.get_clock().now().nanoseconds if self._sim_time else time.time_ns()
 
-    def _on_state(self, msg: JointState) -> None:
-        stamp = msg.header.stamp
-        stamp_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
+    def _on_state(self, data: bytes) -> None:
+        try:
+            msg = cdr.joint_state(data)
+        except cdr.CdrError as error:
+            self._refuse('state', str(error))
+            return
+        stamp_ns = msg.sec * common.NS_PER_S + msg.nanosec
         problem = (self._state_check.problem(msg.name, msg.position, msg.velocity)
                    or self._state_stamps.problem(stamp_ns, self._clock_ns()))
         if problem is not None:
@@ -281,62 +316,85 @@ class ControllerNode(Node):
         self._fed('state')
         self._state_msg = msg
         self._state_ns = stamp_ns
+        if self._sim_time:
+            held = self._held_references
+            while held and next(iter(held)) < stamp_ns:
+                del held[next(iter(held))]  # passed: states never go back
+            reference = held.get(stamp_ns)
+            if reference is not None:
+                self._fed('reference')
         if self._trigger != 'state':
             return
         if stamp_ns == self._computed_ns:
             # The simulator is still waiting for this stamp's effort: send it again.
             self._effort_out.publish(self._effort_pub)
         elif self._sim_time:
-            reference = self._held_references.get(stamp_ns)
             if reference is not None:
-                self._compute_on_state(time.perf_counter_ns(), reference)
-        elif self._reference_msg is not None:
-            self._compute_on_state(time.perf_counter_ns(), self._reference_array(
-                self._reference_msg, stamp_ns - self._reference_ns))
+                self._compute_on_state(time.perf_counter_ns(), time.thread_time_ns(),
+                                       reference)
+        elif self._reference_point is not None:
+            self._compute_on_state(time.perf_counter_ns(), time.thread_time_ns(),
+                                   self._reference_array(self._reference_point,
+                                                         stamp_ns - self._reference_ns))
 
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        stamp = msg.header.stamp
-        stamp_ns = stamp.sec * common.NS_PER_S + stamp.nanosec
-        held = self._held_references
-        if stamp_ns in held and stamp_ns != self._reference_ns:
-            return  # sent again with a step the simulator re-sent: held already
-        problem = (self._reference_check.problem(msg.joint_names, msg.points)
-                   or self._reference_stamps.problem(stamp_ns, self._clock_ns()))
+    def _on_reference(self, data: bytes) -> None:
+        try:
+            msg = cdr.joint_trajectory(data)
+        except cdr.CdrError as error:
+            self._refuse('reference', str(error))
+            return
+        points = msg.points
+        offsets = msg.times_from_start
+        stamp_ns = msg.sec * common.NS_PER_S + msg.nanosec
+        problem = self._reference_check.problem(msg.joint_names, points, offsets)
+        if problem is None:
+            last_ns = stamp_ns + offsets[-1]
+            problem = self._reference_stamps.problem(last_ns, self._clock_ns())
         if problem is not None:
             self._refuse('reference', problem)
             return
-        self._reference_stamps.accept(stamp_ns)
+        self._reference_stamps.accept(last_ns)
         self._fed('reference')
-        self._reference_msg = msg
-        self._reference_ns = stamp_ns
+        first_ns = stamp_ns + offsets[0]
+        self._reference_point = points[0]
+        self._reference_ns = first_ns
         if self._sim_time:
-            held[stamp_ns] = self._reference_array(msg, 0).copy()
-            if len(held) > HELD_REFERENCES:
+            held = self._held_references
+            for offset, fields in zip(offsets, points):
+                t_ns = stamp_ns + offset
+                if t_ns > self._held_until_ns:  # else held already, or passed: sent again
+                    held[t_ns] = self._reference_array(fields, 0).copy()
+            self._held_until_ns = last_ns
+            while len(held) > MAX_REFERENCE_POINTS:
                 del held[next(iter(held))]
         if (self._trigger != 'state' or self._state_msg is None
                 or self._state_ns == self._computed_ns):
             return
         if self._sim_time:
-            if stamp_ns == self._state_ns:
-                self._compute_on_state(time.perf_counter_ns(), held[stamp_ns])
-        elif stamp_ns >= self._state_ns:
-            self._compute_on_state(time.perf_counter_ns(),
-                                   self._reference_array(msg, self._state_ns - stamp_ns))
+            reference = self._held_references.get(self._state_ns)
+            if reference is not None:
+                self._compute_on_state(time.perf_counter_ns(), time.thread_time_ns(),
+                                       reference)
+        elif first_ns >= self._state_ns:
+            self._compute_on_state(time.perf_counter_ns(), time.thread_time_ns(),
+                                   self._reference_array(points[0], self._state_ns - first_ns))
 
-    def _compute_on_state(self, started_ns: int, reference: np.ndarray) -> None:
+    def _compute_on_state(self, started_ns: int, started_cpu_ns: int,
+                          reference: np.ndarray) -> None:
         t_ns = self._state_ns
-        previous = self._computed_ns
+        previous = self._previous_ns
         self._count(t_ns, previous)
         self._compute(factory.seconds(t_ns), factory.tick_dt(t_ns, previous, self._period_ns),
-                      reference, started_ns)
-        self._computed_ns = t_ns
+                      reference, started_ns, started_cpu_ns)
+        self._computed_ns = self._previous_ns = t_ns
 
     def _on_timer(self) -> None:
         """Tick on the timer: the latest state and reference, t counted from the first tick."""
         started_ns = time.perf_counter_ns()
+        started_cpu_ns = time.thread_time_ns()
         if self._watch():
             return
-        if self._state_msg is None or self._reference_msg is None:
+        if self._state_msg is None or self._reference_point is None:
             return
         if self._sim_time:
             now_ns = self.get_clock().now().nanoseconds
@@ -349,10 +407,11 @@ class ControllerNode(Node):
         self._previous_ns = now_ns
         reference = self._held_references.get(self._state_ns)
         if reference is None:
-            reference = self._reference_array(self._reference_msg,
+            reference = self._reference_array(self._reference_point,
                                               self._state_ns - self._reference_ns)
         self._compute(factory.seconds(now_ns - self._first_tick_ns),
-                      factory.tick_dt(now_ns, previous, self._period_ns), reference, started_ns)
+                      factory.tick_dt(now_ns, previous, self._period_ns), reference, started_ns,
+                      started_cpu_ns)
 
     def _count(self, t_ns: int, previous: Optional[int]) -> None:
         """Count the tick, and the missed and late ones, from its interval."""
@@ -366,12 +425,14 @@ class ControllerNode(Node):
         if 2 * interval > 3 * self._period_ns:
             self._late += 1
 
-    def _compute(self, t: float, dt: float, reference: np.ndarray, started_ns: int) -> None:
+    def _compute(self, t: float, dt: float, reference: np.ndarray, started_ns: int,
+                 started_cpu_ns: int) -> None:
         """
         Run one step of the law and publish the effort and the internals.
 
         The state is the latest; ``reference`` is y_d^(0..order) at its instant, (m, order + 1)
-        (see :meth:`_reference_array`).
+        (see :meth:`_reference_array`). ``started_ns`` (perf_counter) and ``started_cpu_ns``
+        (thread time) are when the tick's work began.
         """
         if self._pending_gains is not None:
             self._controller.set_gains(self._pending_gains)
@@ -393,31 +454,33 @@ class ControllerNode(Node):
                 self._held[:] = result.effort
         except ValueError as error:  # NonFiniteInput, or a message that does not fit
             self._reject(error)
-        self._effort_out.copy_stamp(state.header.stamp)
+        self._effort_out.set_stamp(self._state_ns)
         self._effort_out.publish(self._effort_pub)
         compute_s = (time.perf_counter_ns() - started_ns) / common.NS_PER_S
+        compute_cpu_s = (time.thread_time_ns() - started_cpu_ns) / common.NS_PER_S
         rejected = self._rejected_messages
-        struct.pack_into('<5d', self._internals_out.buffer, self._loop_offset, dt, compute_s,
-                         self._missed, self._late, rejected['state'] + rejected['reference'])
-        self._internals_out.copy_stamp(state.header.stamp)
+        self._pack_loop(self._internals_out.buffer, self._loop_offset, dt, compute_s,
+                        compute_cpu_s, self._missed, self._late,
+                        rejected['state'] + rejected['reference'], *self._effort)
+        self._internals_out.set_stamp(self._state_ns)
         self._internals_out.publish(self._internals_pub)
         self._compute_sum += compute_s
         if compute_s > self._compute_max:
             self._compute_max = compute_s
 
-    def _reference_array(self, msg: JointTrajectory, shift_ns: int) -> np.ndarray:
+    def _reference_array(self, fields: Tuple[Tuple[float, ...], ...],
+                         shift_ns: int) -> np.ndarray:
         """
         Return the reference at the state's instant as (m, order + 1): y_d, y_d', ...
 
-        The message gives y_d^(0..order) at its stamp; when the state's stamp differs by
+        ``fields`` are a point's (positions, velocities, accelerations, effort): y_d^(0..order)
+        at its instant; when the state's stamp differs by
         ``shift_ns`` (wall time: the reference and the simulator run on their own timers), each
         derivative is moved to the state's instant with the Taylor series of the ones above it,
         y_d^(k)(t + s) = sum_j y_d^(k+j)(t) s^j / j!, so e is the error at the state's instant
         rather than the timers' phase difference times y_d'. Equal stamps (lockstep) leave the
         values as they are. The array is the node's, overwritten by the next call.
         """
-        point = msg.points[0]
-        fields = (point.positions, point.velocities, point.accelerations, point.effort)
         order = 0
         while order < 3 and len(fields[order + 1]) == self._n_outputs:
             order += 1
@@ -480,7 +543,7 @@ class ControllerNode(Node):
         tripped = [topic for topic, watchdog in self._watchdogs.items()
                    if watchdog.check(now_ns)]
         stale = any(watchdog.tripped for watchdog in self._watchdogs.values())
-        if stale and not self._sim_time:
+        if stale and not self._sim_time and self._ticks:
             self._publish_safe()
         for topic in tripped:  # after the safe effort is out: reporting takes longer
             self._trip(topic)
@@ -491,6 +554,8 @@ class ControllerNode(Node):
         timeout_s = self._watchdogs[topic].timeout_ns / common.NS_PER_S
         if self._sim_time:
             action = 'waiting (simulated time: nothing is integrated without an effort)'
+        elif not self._ticks:
+            action = 'waiting (no effort computed yet, so none to replace)'
         else:
             action = 'publishing the safe effort (%s) and freezing adaptation' % (
                 self._values['safe_effort'])
@@ -500,11 +565,13 @@ class ControllerNode(Node):
             self._state_stamps.restart()
         else:
             self._reference_stamps.restart()
-            self._reference_msg = None
+            self._reference_point = None
             self._reference_ns = -1
             self._held_references.clear()
-        # The next tick's dt is the nominal period, not the length of the outage.
-        self._computed_ns = None
+            self._held_until_ns = -1
+        # The next tick's dt is the nominal period, not the length of the outage. The step
+        # computed is kept: one the simulator sends again after the stall is answered with
+        # its effort, not computed twice (the law must see each step once).
         self._previous_ns = None
         self._publish_diagnostics(periodic=False)
 
@@ -512,7 +579,7 @@ class ControllerNode(Node):
         """Publish the safe effort, stamped with the last valid state's stamp."""
         self._effort[:] = self._fallback()
         if self._state_msg is not None:
-            self._effort_out.copy_stamp(self._state_msg.header.stamp)
+            self._effort_out.set_stamp(self._state_ns)
         self._effort_out.publish(self._effort_pub)
 
     # ------------------------------------------------------------------ parameters, services
@@ -574,11 +641,11 @@ class ControllerNode(Node):
                 status.level = DiagnosticStatus.ERROR
                 status.message = 'no valid %s for %.3f s: safe effort (%s), adaptation ' \
                     'frozen' % (' or '.join(stale), silence, self._values['safe_effort'])
-        elif self._state_msg is None or self._reference_msg is None:
+        elif self._state_msg is None or self._reference_point is None:
             status.level = DiagnosticStatus.WARN
             status.message = 'waiting for %s' % ' and '.join(
                 name for name, msg in (('state', self._state_msg),
-                                       ('reference', self._reference_msg)) if msg is None)
+                                       ('reference', self._reference_point)) if msg is None)
         elif self._rejected > rejected:
             status.level = DiagnosticStatus.ERROR
             status.message = '%d ticks refused (non-finite or malformed input)' % (

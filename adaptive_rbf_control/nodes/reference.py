@@ -5,42 +5,68 @@ Run it on a scenario file, or with no arguments for Example 1's y_d = sin(2 pi t
 
     ros2 run adaptive_rbf_control reference --ros-args --params-file config/<scenario>.yaml
 
-Publishes ``reference`` (trajectory_msgs/JointTrajectory): joint_names = the plant's outputs,
-one point with positions = y_d, velocities = y_d', accelerations = y_d'' and, for order 3,
-effort = y_d''' (JointTrajectoryPoint has no jerk field); fields above ``order`` stay empty.
+Publishes ``reference`` (trajectory_msgs/JointTrajectory): joint_names = the plant's outputs;
+each point is the sample at header.stamp + its time_from_start, with positions = y_d,
+velocities = y_d', accelerations = y_d'' and, for order 3, effort = y_d''' (JointTrajectoryPoint
+has no jerk field); fields above ``order`` stay empty. In wall time a message is one point, at
+the stamp; in lockstep it is the samples of several steps.
 
 Notes
 -----
-With ``use_sim_time`` (lockstep) it publishes on every ``/clock`` message t_k the sample for
-the next step, t_k + period (the period of ``rate_hz``, which must be the simulator's), stamped
-with that time: the controller holds it until the state of the same stamp comes, and computes
-with the pair. So the reference is off the loop's critical path: a step costs the two DDS hops
-state -> controller -> effort, instead of three in series (/clock -> reference -> controller)
-when the reference answered each /clock with its own instant. A ``/clock`` it did not foresee
-(the first one, a simulator restarted from t = 0, a jump, one it missed, or a pending step the
-simulator sends again for a subscriber that joined late) gets its own sample first, then the
-next one. The subscription is reliable, so no simulated step goes without its reference.
+With ``use_sim_time`` (lockstep) it publishes on every ``/clock`` message t_c, in one message,
+the samples of the steps up to t_c + ``look_ahead_s`` that it has not published yet (a step
+every period of ``rate_hz``, which must be the simulator's): header.stamp = the first sample's
+time, time_from_start = k periods for the k-th. The controller holds them by their instants
+until the state of the same stamp comes, and computes with the pair. So the reference is off
+the loop's critical path: a step costs the two DDS hops state -> controller -> effort, instead
+of three in series (/clock -> reference -> controller) when the reference answered each
+/clock with its own instant. And as the simulator publishes ``/clock`` every few steps only
+(its ``clock_rate_hz``), this node handles one /clock and sends one message every few steps,
+not every step. ``look_ahead_s`` must cover the simulator's /clock period: the samples of one
+/clock last until the next. With the default, twice that period, the samples of a step are
+out about a /clock period before it.
+
+A ``/clock`` it did not foresee (the first one, a simulator restarted from t = 0, or a pending
+step the simulator sends again for a subscriber that joined late: one not after the previous
+/clock, or beyond the samples published) gets the samples from its own instant on. One beyond
+the samples published, after the previous /clock, is a jump, or a simulator whose /clock
+period is longer than ``look_ahead_s``: the steps in between went without a reference, and the
+loop waited until the simulator sent its pending step again. That is logged, once. The
+subscription is reliable, so no simulated step goes without its reference.
 
 A ``/clock`` step that is not a whole number of periods means ``rate_hz`` is not the
 simulator's: that is logged as an error, once, and from then on each sample is published on its
 own ``/clock`` only, one hop slower per step. (With the simulator's period the shorter, the
-controller refuses the sample published ahead of the step that told, and the loop resumes when
-its watchdog has tripped and the simulator sends that step again.)
+controller refuses the samples after those published ahead, and the loop resumes when its
+watchdog has tripped and the simulator sends that step again.)
 
-In wall time it publishes on a ``rate_hz`` timer, stamped with the node's clock, for t counted
-from the moment the first subscriber (the controller) was matched: the trajectory starts when
-someone listens, not when the process started.
+In wall time it publishes on a ``rate_hz`` timer, stamped with the node's clock. With
+``start_with_loop`` (the default) it publishes y_d(0) until it sees the first message on
+``effort``, and counts t from the moment that came: the loop has closed then (that effort was
+computed from y_d(0), and the simulator, which rests at its initial state until its first
+effort, starts integrating on it too), so the plant and the trajectory start together. Counting
+from the first subscriber instead, y_d would already have moved on by the time the controller
+has the simulator's state as well (discovery between those two can take a few hundred ms on a
+loaded machine), and the run would start with that error. The ``effort`` subscription is
+dropped once the trajectory has started. Nothing is published before someone subscribes
+``reference`` and an ``effort`` publisher is matched: a controller computing from a y_d(0)
+before this node hears its efforts would start the plant unseen (measured: the controller's
+first efforts missed, y_d held while the plant moved). With ``start_with_loop: false`` t
+counts from the moment the first subscriber was matched, for a reference that drives
+something else than this loop.
 
 """
 
 import sys
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 from adaptive_rbf_control import factory, parameters
 from adaptive_rbf_control.config import ConfigError
 from adaptive_rbf_control.nodes import common
+from builtin_interfaces.msg import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 # The JointTrajectoryPoint fields carrying y_d^(0..3).
@@ -67,66 +93,120 @@ class ReferenceNode(Node):
         super().__init__('reference')
         values, sources = common.declare_table(self, parameters.REFERENCE, argv)
         try:
-            plant = factory.make_plant(values['plant'])
-            self._reference = factory.make_reference(values, plant)
+            self._plant = factory.make_plant(values['plant'])
+            self._reference = factory.make_reference(values, self._plant)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
-        order = values['order']
-        message = JointTrajectory(joint_names=list(plant.output_names))
-        point = JointTrajectoryPoint()
-        fields = DERIVATIVE_FIELDS[:order + 1]
-        for field in fields:
-            setattr(point, field, [0.0] * plant.n_outputs)
-        message.points = [point]
-        # Kept serialized: each sample writes the stamp and the values into the bytes.
-        self._message = common.SerializedMessage(message, [(point, f) for f in fields],
-                                                 message.header.stamp)
-        self._columns = self._message.views
+        self._fields = DERIVATIVE_FIELDS[:values['order'] + 1]
+        # Kept serialized, one message per number of points: each publication writes the
+        # stamp and the samples into the bytes.
+        self._messages: Dict[int, common.SerializedMessage] = {}
         self._publisher = self.create_publisher(JointTrajectory, 'reference',
                                                 common.PUBLISHER_QOS)
-        self._start_ns: Optional[int] = None
+        self._start_ns: Optional[int] = None  # wall time: when t = 0
+        self._effort_sub = None  # wall time, start_with_loop: until the first effort
         self._period_ns = factory.period_ns(values['rate_hz'])
+        # Whole periods, at least one: the next step's sample is always out.
+        self._horizon_ns = self._period_ns * max(1, round(
+            values['look_ahead_s'] * common.NS_PER_S / self._period_ns))
         self._clock_ns: Optional[int] = None  # the latest /clock
-        self._ahead_ns: Optional[int] = None  # the sample published ahead: the /clock foreseen
+        self._published_ns: Optional[int] = None  # the latest sample published ahead
         self._look_ahead = True
+        self._beyond_logged = False
         if self.get_parameter('use_sim_time').value:
             self.create_subscription(Clock, '/clock', self._on_clock, common.LATEST_QOS)
         else:
+            if values['start_with_loop']:
+                # Raw: only the arrival matters, the bytes are not read.
+                self._effort_sub = self.create_subscription(
+                    JointState, 'effort', self._on_effort, common.LATEST_QOS, raw=True)
             self.create_timer(1.0 / values['rate_hz'], self._on_timer)
 
-    def _publish(self, stamp_ns: int, t_ns: int) -> None:
-        sample = self._reference.sample(factory.seconds(t_ns))
-        for k, column in enumerate(self._columns):
-            column[:] = sample[:, k]
-        self._message.set_stamp(stamp_ns)
-        self._message.publish(self._publisher)
+    def _message(self, count: int) -> common.SerializedMessage:
+        """Return the serialized message of ``count`` points, a period apart."""
+        message = self._messages.get(count)
+        if message is None:
+            trajectory = JointTrajectory(joint_names=list(self._plant.output_names))
+            arrays = []
+            for k in range(count):
+                seconds, nanoseconds = divmod(k * self._period_ns, common.NS_PER_S)
+                point = JointTrajectoryPoint(
+                    time_from_start=Duration(sec=seconds, nanosec=nanoseconds))
+                for field in self._fields:
+                    setattr(point, field, [0.0] * self._plant.n_outputs)
+                    arrays.append((point, field))
+                trajectory.points.append(point)
+            message = common.SerializedMessage(trajectory, arrays, trajectory.header.stamp)
+            self._messages[count] = message
+        return message
+
+    def _publish(self, stamp_ns: int, t_ns: int, count: int = 1) -> None:
+        """Publish the samples of t_ns and the ``count - 1`` steps after it, stamped stamp_ns."""
+        message = self._message(count)
+        views = message.views
+        columns = len(self._fields)
+        for k in range(count):
+            sample = self._reference.sample(factory.seconds(t_ns + k * self._period_ns))
+            for j in range(columns):
+                views[k * columns + j][:] = sample[:, j]
+        message.set_stamp(stamp_ns)
+        message.publish(self._publisher)
 
     def _on_clock(self, msg: Clock) -> None:
-        """Publish the sample of the next step; first this one's, if it was not foreseen."""
+        """Publish the samples up to the look-ahead not out yet; from this one's if unforeseen."""
         t_ns = common.to_ns(msg.clock)
         previous = self._clock_ns
+        published = self._published_ns
         self._clock_ns = t_ns
-        if t_ns != self._ahead_ns:
-            if (self._look_ahead and previous is not None and t_ns > previous
-                    and (t_ns - previous) % self._period_ns):
-                self._look_ahead = False
-                self._ahead_ns = None
-                self.get_logger().error(
-                    '/clock stepped %.9f s, not a whole number of periods of rate_hz (%.9f s): '
-                    "in lockstep rate_hz must be the simulator's; each sample is now published "
-                    'on its own /clock only (one DDS hop more per step)' % (
-                        (t_ns - previous) / common.NS_PER_S, self._period_ns / common.NS_PER_S))
+        forward = previous is not None and t_ns > previous
+        if self._look_ahead and forward and (t_ns - previous) % self._period_ns:
+            self._look_ahead = False
+            self.get_logger().error(
+                '/clock stepped %.9f s, not a whole number of periods of rate_hz (%.9f s): '
+                "in lockstep rate_hz must be the simulator's; each sample is now published "
+                'on its own /clock only (one DDS hop more per step)' % (
+                    (t_ns - previous) / common.NS_PER_S, self._period_ns / common.NS_PER_S))
+        if not self._look_ahead:
             self._publish(t_ns, t_ns)
-        if self._look_ahead:
-            self._ahead_ns = t_ns + self._period_ns
-            self._publish(self._ahead_ns, self._ahead_ns)
+            return
+        if forward and t_ns <= published:
+            first_ns = published + self._period_ns
+        else:
+            first_ns = t_ns
+            if forward and not self._beyond_logged:
+                self._beyond_logged = True
+                self.get_logger().warning(
+                    '/clock %.9f s came after the samples published ahead (to %.9f s): '
+                    'the steps in between waited for the simulator to send them again; if '
+                    'this recurs, look_ahead_s (%g s) is shorter than the /clock period of '
+                    'the simulator' % (t_ns / common.NS_PER_S, published / common.NS_PER_S,
+                                       self._horizon_ns / common.NS_PER_S))
+        last_ns = t_ns + self._horizon_ns
+        self._publish(first_ns, first_ns, (last_ns - first_ns) // self._period_ns + 1)
+        self._published_ns = last_ns
+
+    def _on_effort(self, data: bytes) -> None:
+        """Wall time: the loop has closed, so t = 0 is now (see the module notes)."""
+        del data
+        if self._start_ns is None:
+            self._start_ns = self.get_clock().now().nanoseconds
 
     def _on_timer(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
         if self._start_ns is None:
             if self._publisher.get_subscription_count() == 0:
                 return
+            if self._effort_sub is not None:
+                # y_d(0) until the first effort; none before an effort publisher is matched,
+                # so that the controller cannot compute an effort this node would not hear.
+                if self._effort_sub.get_publisher_count() > 0:
+                    self._publish(now_ns, 0)
+                return
             self._start_ns = now_ns
+        elif self._effort_sub is not None:
+            # Here rather than in its own callback, which the executor is still running.
+            self.destroy_subscription(self._effort_sub)
+            self._effort_sub = None
         self._publish(now_ns, now_ns - self._start_ns)
 
 
