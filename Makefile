@@ -46,7 +46,7 @@ demo: build
 	@echo "demo: recording runs/demo/demo.mcap, figures in runs/demo/"
 
 test: build
-	$(ROS_ENV) $(PY) -m pytest -q
+	$(ROS_ENV) $(PY) -m pytest -q -rs
 
 paper: venv
 	$(ROS_ENV) $(PY) -m adaptive_rbf_control.paper --out runs/paper
