@@ -320,22 +320,15 @@ class ControllerNode(Node):
             held = self._held_references
             while held and next(iter(held)) < stamp_ns:
                 del held[next(iter(held))]  # passed: states never go back
-            reference = held.get(stamp_ns)
-            if reference is not None:
+            if stamp_ns in held:
                 self._fed('reference')
         if self._trigger != 'state':
             return
         if stamp_ns == self._computed_ns:
             # The simulator is still waiting for this stamp's effort: send it again.
             self._effort_out.publish(self._effort_pub)
-        elif self._sim_time:
-            if reference is not None:
-                self._compute_on_state(time.perf_counter_ns(), time.thread_time_ns(),
-                                       reference)
-        elif self._reference_point is not None:
-            self._compute_on_state(time.perf_counter_ns(), time.thread_time_ns(),
-                                   self._reference_array(self._reference_point,
-                                                         stamp_ns - self._reference_ns))
+        elif self._sim_time or self._reference_point is not None:
+            self._compute_on_state()
 
     def _on_reference(self, data: bytes) -> None:
         try:
@@ -370,17 +363,24 @@ class ControllerNode(Node):
         if (self._trigger != 'state' or self._state_msg is None
                 or self._state_ns == self._computed_ns):
             return
+        if self._sim_time or first_ns >= self._state_ns:
+            self._compute_on_state()
+
+    def _compute_on_state(self) -> None:
+        """
+        Compute the latest state's tick (trigger state), if its reference is in.
+
+        With sim time, the reference held for the state's instant, if there is one yet; in
+        wall time the latest, moved to the state's instant.
+        """
+        started_ns, started_cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
         if self._sim_time:
             reference = self._held_references.get(self._state_ns)
-            if reference is not None:
-                self._compute_on_state(time.perf_counter_ns(), time.thread_time_ns(),
-                                       reference)
-        elif first_ns >= self._state_ns:
-            self._compute_on_state(time.perf_counter_ns(), time.thread_time_ns(),
-                                   self._reference_array(points[0], self._state_ns - first_ns))
-
-    def _compute_on_state(self, started_ns: int, started_cpu_ns: int,
-                          reference: np.ndarray) -> None:
+            if reference is None:
+                return
+        else:
+            reference = self._reference_array(self._reference_point,
+                                              self._state_ns - self._reference_ns)
         t_ns = self._state_ns
         previous = self._previous_ns
         self._count(t_ns, previous)
