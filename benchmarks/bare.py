@@ -1,15 +1,20 @@
 """
-The floors of the ROS benchmarks: a bare rclpy timer and a bare echo, as processes.
+The floors of the ROS benchmarks: a bare rclpy timer, publish and echo, as processes.
 
 ::
 
     python -m benchmarks.bare timer --rate HZ --duration S --out FILE.npy
+    python -m benchmarks.bare publish --rate HZ --duration S --out FILE.npy
     python -m benchmarks.bare echo --timeout S
 
 ``timer``: one node whose timer callback only stores ``time.monotonic_ns()``; it runs for the
-duration after its first tick and saves the tick times (int64 ns) to FILE. ``echo``: one node
-that publishes on ``pong`` every ``sensor_msgs/JointState`` it receives on ``ping``, with the
-QoS of the loop's topics. Both spin the way the package's nodes do (the executor of
+duration after its first tick and saves the tick times (int64 ns) to FILE. ``publish``: the
+same timer, whose callback publishes an effort-sized ``sensor_msgs/JointState`` (one name, one
+effort, kept serialized: the controller's own publish) on ``bare_effort`` with the loop's QoS
+and times that publish; from the first tick with a reader on the topic it saves (tick time,
+publish wall time) in ns, shape (K, 2). ``echo``: one node that publishes on ``pong`` every
+``sensor_msgs/JointState`` it receives on ``ping``, with the QoS of the loop's topics. All
+spin the way the package's nodes do (the executor of
 :func:`adaptive_rbf_control.nodes.common.make_executor`, chosen by ``ADAPTIVE_RBF_EXECUTOR``,
 with ``spin_once`` and a timeout), stop on SIGINT or SIGTERM and never run longer than their
 duration or timeout.
@@ -43,6 +48,27 @@ class BareTimer(Node):
             self.count += 1
 
 
+class BarePublish(Node):
+    """A timer whose callback publishes an effort-sized message and times the publish."""
+
+    def __init__(self, rate_hz: float, ticks: int) -> None:
+        super().__init__('bare_publish')
+        self.times = np.zeros((ticks, 2), dtype=np.int64)
+        self.count = 0
+        self._message = common.joint_state_serialized(['u'], effort=1)
+        self._publisher = self.create_publisher(JointState, 'bare_effort', common.PUBLISHER_QOS)
+        self.create_timer(1.0 / rate_hz, self._on_timer)
+
+    def _on_timer(self) -> None:
+        if self.count == 0 and self._publisher.get_subscription_count() == 0:
+            return  # the floor is a publish to one reader, as the controller's to the simulator
+        if self.count < len(self.times):
+            tick_ns, start = time.monotonic_ns(), time.perf_counter_ns()
+            self._message.publish(self._publisher)  # timed as the controller times its own
+            self.times[self.count] = (tick_ns, time.perf_counter_ns() - start)
+            self.count += 1
+
+
 class BareEcho(Node):
     """Publish on ``pong`` each message received on ``ping``."""
 
@@ -63,19 +89,22 @@ def _spin(node: Node, stop: common.StopRequest, until) -> None:
 def main(argv: Optional[List[str]] = None) -> int:
     """Run the bare timer or the bare echo; return the exit status."""
     parser = argparse.ArgumentParser(prog='benchmarks.bare', description=__doc__.split('\n')[1])
-    parser.add_argument('kind', choices=('timer', 'echo'))
+    parser.add_argument('kind', choices=('timer', 'publish', 'echo'))
     parser.add_argument('--rate', type=float, default=1000.0, help='timer rate (Hz)')
-    parser.add_argument('--duration', type=float, default=5.0, help='timer: run time (s)')
-    parser.add_argument('--out', default=None, help='timer: .npy file of the tick times')
+    parser.add_argument('--duration', type=float, default=5.0,
+                        help='timer, publish: run time (s)')
+    parser.add_argument('--out', default=None,
+                        help='timer, publish: .npy file of the tick (and publish) times')
     parser.add_argument('--timeout', type=float, default=60.0, help='echo: longest run (s)')
     args = parser.parse_args(argv)
     stop = common.StopRequest()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
-        if args.kind == 'timer':
-            node = BareTimer(args.rate, int(args.rate * args.duration) + 1)
+        if args.kind in ('timer', 'publish'):
+            kind = BareTimer if args.kind == 'timer' else BarePublish
+            node = kind(args.rate, int(args.rate * args.duration) + 1)
             deadline = time.monotonic() + args.duration + 30.0
-            _spin(node, stop, lambda: node.count >= node.times.size
+            _spin(node, stop, lambda: node.count >= len(node.times)
                   or time.monotonic() > deadline)
             np.save(args.out, node.times[:node.count])
         else:

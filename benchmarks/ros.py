@@ -46,8 +46,6 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 import yaml
 
-#: Executors Jazzy's rclpy offers that the nodes can use (``ADAPTIVE_RBF_EXECUTOR``).
-EXECUTORS = ('events', 'single')
 #: Longest wait for the processes to start and find each other.
 START_TIMEOUT_S = 60.0
 # Deep enough that the probe loses nothing while this process is briefly descheduled.
@@ -130,11 +128,12 @@ class Probe(Node):
     rows : list of (int, numpy.ndarray)
         Receive time (monotonic ns) and values of every internals message.
     state_ns, effort_ns : dict
-        Stamp (ns) -> receive time (monotonic ns) of the first state / effort with it.
+        Stamp (ns) -> receive time (monotonic ns) of the first state / effort with it (with
+        ``latency``; else empty, and the probe is the one reader of ``bare_effort``).
 
     """
 
-    def __init__(self, context: Context) -> None:
+    def __init__(self, context: Context, latency: bool = True) -> None:
         super().__init__('benchmark_probe', context=context)
         self.names: Optional[List[str]] = None
         self.rows: List[tuple] = []
@@ -142,9 +141,14 @@ class Probe(Node):
         self.effort_ns: Dict[int, int] = {}
         self.internals_sub = self.create_subscription(
             JointState, 'controller/internals', self._on_internals, _PROBE_QOS)
-        self.create_subscription(JointState, 'state', self._on_state, _PROBE_QOS)
-        self.effort_sub = self.create_subscription(JointState, 'effort', self._on_effort,
-                                                   _PROBE_QOS)
+        if latency:
+            self.create_subscription(JointState, 'state', self._on_state, _PROBE_QOS)
+            self.create_subscription(JointState, 'effort', self._on_effort, _PROBE_QOS)
+        else:
+            # The bare publish's one reader, read as the simulator reads effort; the probe
+            # leaves effort alone, so the controller's publish also has one reader.
+            self.create_subscription(JointState, 'bare_effort', lambda data: None,
+                                     common.LATEST_QOS, raw=True)
 
     def _on_internals(self, msg: JointState) -> None:
         now = time.monotonic_ns()
@@ -210,13 +214,16 @@ class LoopRun:
     compute_p99: float
     compute_cpu_p50: float
     compute_cpu_p99: float
+    publish_p50: float
+    work_p50: float
+    work_p99: float
     cpu_pct: float
     latency: np.ndarray = field(repr=False)
     beside: Optional[dict] = None
 
 
 def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration_s: float,
-             warmup_s: float, directory: Path, beside: bool = False) -> LoopRun:
+             warmup_s: float, directory: Path, beside: Optional[str] = None) -> LoopRun:
     """
     Run the loop in wall time and measure it.
 
@@ -226,25 +233,28 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
         Scenario file (its rates are replaced by ``rate_hz``).
     rate_hz : float
         Rate of every node.
-    executor : {'events', 'single'}
-        The nodes' executor (and the probe's).
+    executor : {'events', 'single', 'multi'}
+        The nodes' executor (and the probe's), :data:`common.EXECUTORS`.
     trigger : {'timer', 'state'}
         The controller's trigger.
     duration_s, warmup_s : float
         Measured window, and the time left out before it.
     directory : pathlib.Path
         Where the rate's scenario file is written.
-    beside : bool
-        Also run the bare timer (`benchmarks.bare`) at the rate, as one more process, all the
-        time the loop runs: its ticks in the same window are the floor under the same load.
+    beside : {None, 'timer', 'publish'}
+        Also run that floor of `benchmarks.bare` at the rate, as one more process, all the
+        time the loop runs: what it measures in the same window is the floor under the same
+        load. With 'publish' the probe reads ``bare_effort`` and not ``effort`` (no latency):
+        both publishes have one reader.
 
     Returns
     -------
     LoopRun
-        Period statistics of the controller's ticks, its compute time (p50, p99; wall and,
-        where the controller reports ``compute_cpu_time``, thread CPU), its CPU
-        (percent of one core over the window), the state-to-effort latencies (s) and, with
-        ``beside``, the bare timer's `period_stats` over the same window.
+        Period statistics of the controller's ticks, its compute time (p50, p99; wall and
+        thread CPU), the publish within it and the work before the publish (compute less
+        publish, per tick), its CPU (percent of one core over the window), the state-to-effort
+        latencies (s) and the floor beside: the bare timer's `period_stats`, or the bare
+        publish's ``publish_p50`` and ``publish_p99`` (s), over the same window.
 
     """
     path = rate_config(config, rate_hz, directory)
@@ -252,7 +262,7 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
     with executor_variable(executor):
         session = _Session()
         try:
-            probe = Probe(session.context)
+            probe = Probe(session.context, latency=beside != 'publish')
             session.executor.add_node(probe)
             controller = session.start('controller', node_command(
                 NODE_MODULES['controller'], path, {'use_sim_time': 'false', 'trigger': trigger}))
@@ -260,26 +270,33 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
                                                   {'lockstep': 'false'}, before=[simulator]))
             session.start('reference', node_command(NODE_MODULES['reference'], path,
                                                     {'use_sim_time': 'false'}))
-            timer_out = directory / ('beside_%s_%g.npy' % (executor, rate_hz))
+            floor_out = directory / ('beside_%s_%g.npy' % (executor, rate_hz))
             if beside:
-                timer_out.unlink(missing_ok=True)
-                timer = session.start('bare timer', _bare_timer_command(
-                    rate_hz, START_TIMEOUT_S + warmup_s + duration_s, timer_out))
+                floor_out.unlink(missing_ok=True)
+                floor = session.start('bare %s' % beside, _bare_command(
+                    beside, rate_hz, START_TIMEOUT_S + warmup_s + duration_s, floor_out))
             session.spin_until(lambda: probe.names is not None, 'the first tick')
             session.spin_for(warmup_s)
             start_ns, cpu_start = time.monotonic_ns(), cpu_seconds(controller.process.pid)
             session.spin_for(duration_s)
             end_ns, cpu_end = time.monotonic_ns(), cpu_seconds(controller.process.pid)
             if beside:
-                timer.signal(signal.SIGINT)  # it saves its ticks as it stops
-                timer.wait(30.0)
+                floor.signal(signal.SIGINT)  # it saves its ticks as it stops
+                floor.wait(30.0)
         finally:
             session.close()
     beside_stats = None
     if beside:
-        ticks = np.load(timer_out)
-        ticks = ticks[(ticks >= start_ns) & (ticks <= end_ns)]
-        beside_stats = period_stats(np.diff(ticks), factory.period_ns(rate_hz))
+        ticks = np.load(floor_out)
+        in_window = ticks[:, 0] if ticks.ndim == 2 else ticks
+        ticks = ticks[(in_window >= start_ns) & (in_window <= end_ns)]
+        if beside == 'timer':
+            beside_stats = period_stats(np.diff(ticks), factory.period_ns(rate_hz))
+        elif len(ticks) == 0:
+            raise BenchmarkError('the bare publish published nothing in the window')
+        else:
+            beside_stats = {'publish_p50': float(np.percentile(ticks[:, 1], 50)) * 1e-9,
+                            'publish_p99': float(np.percentile(ticks[:, 1], 99)) * 1e-9}
     names = probe.names
     window = np.array([row for stamp, row in probe.rows if start_ns <= stamp <= end_ns])
     if len(window) < 2:
@@ -287,10 +304,9 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
     period_ns = factory.period_ns(rate_hz)
     dt_ns = np.rint(window[:, names.index('dt')] * common.NS_PER_S)
     compute = window[:, names.index('compute_time')]
-    # The callback's thread CPU time, where the controller reports it: wall time less the
-    # time the thread was preempted.
-    compute_cpu = (window[:, names.index('compute_cpu_time')] if 'compute_cpu_time' in names
-                   else np.full(len(window), np.nan))
+    # The callback's thread CPU time: wall time less the time the thread was preempted.
+    compute_cpu = window[:, names.index('compute_cpu_time')]
+    publish = window[:, names.index('publish_time')]
     latency = np.array([probe.effort_ns[stamp] - received
                         for stamp, received in probe.state_ns.items()
                         if start_ns <= received <= end_ns and stamp in probe.effort_ns])
@@ -300,12 +316,15 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
                    compute_p99=float(np.percentile(compute, 99)),
                    compute_cpu_p50=float(np.percentile(compute_cpu, 50)),
                    compute_cpu_p99=float(np.percentile(compute_cpu, 99)),
+                   publish_p50=float(np.percentile(publish, 50)),
+                   work_p50=float(np.percentile(compute - publish, 50)),
+                   work_p99=float(np.percentile(compute - publish, 99)),
                    cpu_pct=100.0 * (cpu_end - cpu_start) / ((end_ns - start_ns) * 1e-9),
                    latency=latency * 1e-9, beside=beside_stats)
 
 
-def _bare_timer_command(rate_hz: float, duration_s: float, out: Path) -> List[str]:
-    return [sys.executable, '-m', 'benchmarks.bare', 'timer', '--rate', str(rate_hz),
+def _bare_command(kind: str, rate_hz: float, duration_s: float, out: Path) -> List[str]:
+    return [sys.executable, '-m', 'benchmarks.bare', kind, '--rate', str(rate_hz),
             '--duration', str(duration_s), '--out', str(out)]
 
 
@@ -313,7 +332,7 @@ def run_bare_timer(rate_hz: float, executor: str, duration_s: float, warmup_s: f
                    directory: Path) -> dict:
     """Run the bare timer (empty callback) and return its `period_stats`."""
     out = directory / ('timer_%s_%g.npy' % (executor, rate_hz))
-    command = _bare_timer_command(rate_hz, warmup_s + duration_s, out)
+    command = _bare_command('timer', rate_hz, warmup_s + duration_s, out)
     with executor_variable(executor):
         subprocess.run(command, check=True, timeout=warmup_s + duration_s + 60.0,
                        stdin=subprocess.DEVNULL)
@@ -375,9 +394,17 @@ def run_lockstep(config: Path, duration_s: float, executor: str, directory: Path
     summary = directory / ('lockstep_%s_%s.json' % (config.stem, executor))
     command = [sys.executable, '-m', 'adaptive_rbf_control.scenario', str(config),
                '--duration', str(duration_s), '--summary-json', str(summary)]
+    timeout_s = START_TIMEOUT_S + 30.0 * duration_s
     with executor_variable(executor):
-        subprocess.run(command, check=True, timeout=START_TIMEOUT_S + 30.0 * duration_s,
-                       stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+        runner = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    try:
+        status = runner.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        runner.send_signal(signal.SIGINT)  # the runner stops its nodes; a kill would orphan them
+        runner.wait(30.0)
+        raise BenchmarkError('lockstep (%s) not done after %.0f s' % (executor, timeout_s))
+    if status != 0:
+        raise BenchmarkError('lockstep (%s) exited with status %d' % (executor, status))
     return json.loads(summary.read_text())
 
 

@@ -155,6 +155,10 @@ def test_defaults_loop_runs_and_stops_cleanly(node_processes, probe):
     names = tuple(probe.internals[-1].name)
     assert names == THEOREM2_INTERNALS + LOOP_INTERNALS + ('effort_u',)
     assert all(math.isfinite(v) for v in probe.internals[-1].position)
+    # The tick's timing: the publish is a part of the compute time, and takes some.
+    timing = [dict(zip(names, msg.position)) for msg in probe.internals[-100:]]
+    assert all(0.0 < t['publish_time'] < t['compute_time'] for t in timing)
+    assert all(t['compute_cpu_time'] > 0.0 for t in timing)
     assert abs(probe.latest('e')) < 0.5, 'the default loop does not track y_d = sin(2 pi t)'
     assert probe.efforts[-1].name == ['u'] and len(probe.efforts[-1].effort) == 1
     assert probe.states[-1].name == ['x']
@@ -535,3 +539,18 @@ def test_every_scenario_has_a_launch_file():
         text = launch.read_text()
         compile(text, str(launch), 'exec')
         assert "CONFIG = '%s'" % config.name in text, launch
+
+
+@pytest.mark.parametrize('kind, executor', [
+    ('events', 'EventsExecutor'), ('single', 'SingleThreadedExecutor'),
+    ('multi', 'MultiThreadedExecutor')])
+def test_executor_is_chosen_by_the_environment(monkeypatch, rclpy_context, kind, executor):
+    monkeypatch.setenv(common.EXECUTOR_VARIABLE, kind)
+    assert type(common.make_executor(rclpy_context)).__name__ == executor
+
+
+def test_unknown_executor_is_refused_with_what_is_allowed(monkeypatch, rclpy_context):
+    monkeypatch.setenv(common.EXECUTOR_VARIABLE, 'fast')
+    allowed = r"ADAPTIVE_RBF_EXECUTOR must be one of events, single, multi \(got 'fast'\)"
+    with pytest.raises(ValueError, match=allowed):
+        common.make_executor(rclpy_context)

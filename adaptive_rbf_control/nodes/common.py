@@ -41,7 +41,9 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
+                             SingleThreadedExecutor)
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -73,6 +75,8 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 SPIN_TIMEOUT_S = 0.1
 #: The environment variable that selects the executor (for comparisons).
 EXECUTOR_VARIABLE = 'ADAPTIVE_RBF_EXECUTOR'
+#: Its values: rclpy's EventsExecutor (default), SingleThreadedExecutor, MultiThreadedExecutor.
+EXECUTORS = ('events', 'single', 'multi')
 
 # Parameters rclpy declares itself, allowed in a parameters file beside a node's own.
 _RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
@@ -334,17 +338,26 @@ def declare_table(node: Node, table: Sequence[ParameterSpec],
 
 def make_executor(context: Optional[Context] = None):
     """
-    Return the executor the nodes spin: the EventsExecutor where available.
+    Return the executor the nodes spin: the EventsExecutor by default.
 
-    ``ADAPTIVE_RBF_EXECUTOR=single`` in the environment selects the SingleThreadedExecutor.
+    ``ADAPTIVE_RBF_EXECUTOR`` in the environment selects another, for comparisons:
+    ``single`` (SingleThreadedExecutor) or ``multi`` (MultiThreadedExecutor, one thread per
+    core; the nodes' callbacks share one mutually exclusive group, so it runs one at a time).
+
+    Raises
+    ------
+    ValueError
+        If the variable names none of :data:`EXECUTORS`.
+
     """
-    if os.environ.get(EXECUTOR_VARIABLE, 'events') != 'single':
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError:
-            pass
-        else:
-            return EventsExecutor(context=context)
+    kind = os.environ.get(EXECUTOR_VARIABLE, 'events')
+    if kind not in EXECUTORS:
+        raise ValueError('%s must be one of %s (got %r)' % (
+            EXECUTOR_VARIABLE, ', '.join(EXECUTORS), kind))
+    if kind == 'events':
+        return EventsExecutor(context=context)
+    if kind == 'multi':
+        return MultiThreadedExecutor(context=context)
     return SingleThreadedExecutor(context=context)
 
 
@@ -370,8 +383,8 @@ def run(node_factory: Callable[[], Node], name: str,
     ----------
     node_factory : callable
         Builds the node (called after ``rclpy.init``). A ``ConfigError`` or ``ValueError``
-        from it is printed as ``<name>: <message>`` and gives status 1, without a traceback;
-        so is a ``--params-file`` that cannot be read or parsed
+        from it (or from :func:`make_executor`) is printed as ``<name>: <message>`` and gives
+        status 1, without a traceback; so is a ``--params-file`` that cannot be read or parsed
         (:func:`adaptive_rbf_control.config.check_parameter_files`, before ``rclpy.init``).
     name : str
         The executable's name, put in front of an error.
@@ -397,11 +410,11 @@ def run(node_factory: Callable[[], Node], name: str,
     node = None
     try:
         try:
+            executor = make_executor()
             node = node_factory()
         except ValueError as error:
             print('%s: %s' % (name, error), file=sys.stderr)
             return 1
-        executor = make_executor()
         executor.add_node(node)
         while not stop.requested and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)

@@ -13,10 +13,11 @@ Topics (relative names, so a namespace or a remap moves the whole loop):
 - publishes ``effort`` (sensor_msgs/JointState: name = the plant's inputs, effort = u, stamped
   with the stamp of the state it was computed from), ``controller/internals``
   (sensor_msgs/JointState: name = the law's internals (e, r, u1, u2, f_hat, g_hat, weight
-  norms, ...) then ``dt``, ``compute_time``, ``compute_cpu_time``, ``missed_ticks``,
-  ``late_ticks``, ``rejected_messages`` and ``effort_<input>`` for each of the plant's inputs
-  (the effort published); position = their values) every tick, and ``/diagnostics``
-  (diagnostic_msgs/DiagnosticArray) at 1 Hz and at once when the watchdog trips or clears;
+  norms, ...) then ``dt``, ``compute_time``, ``compute_cpu_time``, ``publish_time``,
+  ``missed_ticks``, ``late_ticks``, ``rejected_messages`` and ``effort_<input>`` for each of
+  the plant's inputs (the effort published); position = their values) every tick, and
+  ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at 1 Hz and at once when the watchdog
+  trips or clears;
 - service ``~/reset_adaptation`` (std_srvs/Trigger): the initial weights, at the next tick.
 
 Every gain is a parameter named after the paper's symbol (``kv``, ``lambda``, ``F``, ``G``,
@@ -124,8 +125,10 @@ from trajectory_msgs.msg import JointTrajectory
 #: :data:`EFFORT_INTERNAL` of each of the plant's inputs. ``compute_time`` is wall time from
 #: the start of the tick's work to the effort published, ``compute_cpu_time`` the thread's CPU
 #: time over the same span: compute time beyond it is time the thread was preempted.
-LOOP_INTERNALS = ('dt', 'compute_time', 'compute_cpu_time', 'missed_ticks', 'late_ticks',
-                  'rejected_messages')
+#: ``publish_time`` is the wall time of the effort's publish within it (the DDS write to every
+#: reader): compute time less publish time is the tick's own work, state in to effort ready.
+LOOP_INTERNALS = ('dt', 'compute_time', 'compute_cpu_time', 'publish_time', 'missed_ticks',
+                  'late_ticks', 'rejected_messages')
 #: The internal carrying the effort published on an input (so a watcher needs no ``effort``
 #: subscription of its own: each reader of ``effort`` costs the loop's publish).
 EFFORT_INTERNAL = 'effort_%s'
@@ -455,12 +458,15 @@ class ControllerNode(Node):
         except ValueError as error:  # NonFiniteInput, or a message that does not fit
             self._reject(error)
         self._effort_out.set_stamp(self._state_ns)
+        publish_ns = time.perf_counter_ns()
         self._effort_out.publish(self._effort_pub)
-        compute_s = (time.perf_counter_ns() - started_ns) / common.NS_PER_S
+        published_ns = time.perf_counter_ns()
         compute_cpu_s = (time.thread_time_ns() - started_cpu_ns) / common.NS_PER_S
+        compute_s = (published_ns - started_ns) / common.NS_PER_S
         rejected = self._rejected_messages
         self._pack_loop(self._internals_out.buffer, self._loop_offset, dt, compute_s,
-                        compute_cpu_s, self._missed, self._late,
+                        compute_cpu_s, (published_ns - publish_ns) / common.NS_PER_S,
+                        self._missed, self._late,
                         rejected['state'] + rejected['reference'], *self._effort)
         self._internals_out.set_stamp(self._state_ns)
         self._internals_out.publish(self._internals_pub)
