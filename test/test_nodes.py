@@ -184,9 +184,10 @@ def test_live_retuning_checks_and_reset(node_processes, probe):
     results = probe.set_parameters(Parameter('kv', value=40.0),
                                    Parameter('lambda', value=[20.0]))
     assert all(result.successful for result in results), [r.reason for r in results]
-    count = len(probe.internals)
-    probe.spin_until(lambda: len(probe.internals) > count + 50, 'ticks after the change')
-    assert _filtered_error_holds(probe, 20.0), 'lambda was not applied'
+    # The probe may still hold a backlog of ticks computed before the change (its queue is
+    # 1000 deep): wait for the first tick with the new lambda, not for a count of ticks.
+    probe.spin_until(lambda: _filtered_error_holds(probe, 20.0),
+                     'a tick with lambda = 20 (r = e_dot + 20 e)', 10.0)
     assert probe.get('kv') == 40.0
     probe.spin_until(lambda: probe.controller_status() is not None
                      and _status_value(probe.controller_status(), 'kv') == '40.0',
