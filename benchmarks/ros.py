@@ -254,7 +254,7 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
         thread CPU), the publish within it and the work before the publish (compute less
         publish, per tick), its CPU (percent of one core over the window), the state-to-effort
         latencies (s) and the floor beside: the bare timer's `period_stats`, or the bare
-        publish's ``publish_p50`` and ``publish_p99`` (s), over the same window.
+        publish's ``publish_p50`` (s), over the same window.
 
     """
     path = rate_config(config, rate_hz, directory)
@@ -287,16 +287,16 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
             session.close()
     beside_stats = None
     if beside:
-        ticks = np.load(floor_out)
-        in_window = ticks[:, 0] if ticks.ndim == 2 else ticks
-        ticks = ticks[(in_window >= start_ns) & (in_window <= end_ns)]
-        if beside == 'timer':
+        floor_times = np.load(floor_out)
+        if beside == 'timer':  # tick times
+            ticks = floor_times[(floor_times >= start_ns) & (floor_times <= end_ns)]
             beside_stats = period_stats(np.diff(ticks), factory.period_ns(rate_hz))
-        elif len(ticks) == 0:
-            raise BenchmarkError('the bare publish published nothing in the window')
-        else:
-            beside_stats = {'publish_p50': float(np.percentile(ticks[:, 1], 50)) * 1e-9,
-                            'publish_p99': float(np.percentile(ticks[:, 1], 99)) * 1e-9}
+        else:  # (tick time, publish time) rows
+            ticks = floor_times[:, 0]
+            publishes = floor_times[(ticks >= start_ns) & (ticks <= end_ns), 1]
+            if len(publishes) == 0:
+                raise BenchmarkError('the bare publish published nothing in the window')
+            beside_stats = {'publish_p50': float(np.percentile(publishes, 50)) * 1e-9}
     names = probe.names
     window = np.array([row for stamp, row in probe.rows if start_ns <= stamp <= end_ns])
     if len(window) < 2:

@@ -163,8 +163,8 @@ def _loop(settings: Settings, directory: Path, config: Path, rate_hz: float, exe
 
 
 def _repeat_loop(settings: Settings, directory: Path, config: Path, rate_hz: float,
-                 executor: str, trigger: str) -> list:
-    return [_loop(settings, directory, config, rate_hz, executor, trigger)
+                 executor: str, trigger: str, beside: Optional[str] = None) -> list:
+    return [_loop(settings, directory, config, rate_hz, executor, trigger, beside)
             for _ in range(settings.loop_repeats)]
 
 
@@ -173,9 +173,8 @@ def bench_callback(settings: Settings, directory: Path) -> Section:
     period = 1e-3
     rows, verdicts = [], []
     for law in settings.callback_laws:
-        runs = [_loop(settings, directory, core.CONFIG / core.LAW_SCENARIOS[law], 1000.0,
-                      'events', 'timer', beside='publish')
-                for _ in range(settings.loop_repeats)]
+        runs = _repeat_loop(settings, directory, core.CONFIG / core.LAW_SCENARIOS[law], 1000.0,
+                            'events', 'timer', beside='publish')
         p50 = _median([run.compute_p50 for run in runs])
         work_p50 = _median([run.work_p50 for run in runs])
         publish_p50 = _median([run.publish_p50 for run in runs])
