@@ -1029,18 +1029,24 @@ def test_a_disk_filling_up_stops_the_recorder_with_what_it_wrote_readable(
     command = ['unshare', '--mount', 'sh', '-c', script, str(small), sys.executable, *RECORDER,
                '--ros-args', '-p', 'output:=%s' % (small / 'run.mcap'), '-p',
                'compression:=none', '-p', 'chunk_size:=4096', '-p', 'topics:=[state]']
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    # A writer that keeps all it may send (the loop's keeps 100, overwritten while the recorder
+    # is busy starting up): DDS then loses nothing, so a gap in the file is the recorder's.
+    lossless = probe.node.create_publisher(JointState, 'state', QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE))
     process = subprocess.Popen(command, env=ros_env, stdout=subprocess.PIPE,
                                stderr=subprocess.STDOUT, text=True)
     try:
         probe.spin_until(lambda: process.poll() is not None
-                         or probe.state_pub.get_subscription_count() > 0, 'the recorder')
+                         or lossless.get_subscription_count() > 0, 'the recorder')
         if process.poll() == 77:
             pytest.skip('this machine refuses a tmpfs mount in a mount namespace: %s'
                         % process.stdout.read().strip())
         sent = []
         while process.poll() is None and len(sent) < 20000:
             message = _state(position=(float(len(sent)),), t_ns=len(sent))
-            probe.state_pub.publish(message)
+            lossless.publish(message)
             sent.append(message.position[0])
             probe.executor.spin_once(timeout_sec=0.0005)
         log, _ = process.communicate(timeout=20)
@@ -1052,7 +1058,6 @@ def test_a_disk_filling_up_stops_the_recorder_with_what_it_wrote_readable(
     assert len(errors) == 1 and 'No space left on device' in errors[0], log
     assert str(small / 'run.mcap') in errors[0], errors
     from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
     reader = recording.RecordingReader(kept)
     got = [deserialize_message(m.data, JointState).position[0] for m in reader.messages()
            if m.topic == '/state']
