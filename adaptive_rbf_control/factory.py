@@ -15,6 +15,7 @@ from adaptive_rbf_control.laws import (Theorem1Controller, Theorem1Gains, Theore
 from adaptive_rbf_control.rbf import RBFNetwork
 from adaptive_rbf_control.references import (ConstantReference, SineReference,
                                              SmoothStepReference)
+from adaptive_rbf_control.timebase import period_ns
 import numpy as np
 from plant_sims import make_plant
 from plant_sims.base import PlantModel
@@ -23,30 +24,7 @@ from plant_sims.integrator import Simulator
 from scipy import optimize
 
 __all__ = ['controller_gains', 'controller_input', 'make_controller', 'make_plant',
-           'make_reference', 'make_simulator', 'operating_point', 'period_ns', 'seconds',
-           'tick_dt']
-
-NS_PER_S = 1_000_000_000
-
-
-def period_ns(rate_hz: float) -> int:
-    """Return the period of ``rate_hz`` in integer nanoseconds (time is kept in ns)."""
-    return int(round(NS_PER_S / rate_hz))
-
-
-def seconds(t_ns: int) -> float:
-    """Return integer nanoseconds as float seconds, the one conversion every part uses."""
-    return t_ns / NS_PER_S
-
-
-def tick_dt(t_ns: int, prev_t_ns, nominal_ns: int) -> float:
-    """
-    Return the measured dt (s) of a tick at ``t_ns`` after one at ``prev_t_ns``.
-
-    The first tick (``prev_t_ns`` is None) uses the nominal period. Offline and in the node
-    the same integer arithmetic gives the same float, so both runs agree number for number.
-    """
-    return (nominal_ns if prev_t_ns is None else t_ns - prev_t_ns) / NS_PER_S
+           'make_reference', 'make_simulator', 'operating_point']
 
 
 def _per(values: Sequence[float], count: int, name: str) -> np.ndarray:

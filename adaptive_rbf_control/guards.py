@@ -16,7 +16,7 @@ out once, at construction (a few microseconds a message).
 import math
 from typing import Optional, Sequence
 
-NS_PER_S = 1_000_000_000
+from adaptive_rbf_control.timebase import NS_PER_S
 
 
 def _finite(values: Sequence[float]) -> bool:

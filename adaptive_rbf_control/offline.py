@@ -5,7 +5,7 @@ Each controller period k, at t_k = k * period (integer nanoseconds):
 
 1. the simulator's state goes through the same ``JointState`` fields the ``state`` topic
    carries (``to_joint_state`` / ``from_joint_state``),
-2. the controller gets t_k, the measured dt (:func:`factory.tick_dt`), its input and the
+2. the controller gets t_k, the measured dt (:func:`timebase.tick_dt`), its input and the
    reference sampled at t_k, and returns the effort,
 3. the simulator integrates one period with that effort held (zero-order hold).
 
@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Callable, Optional, Sequence
 
-from adaptive_rbf_control import factory, metrics
+from adaptive_rbf_control import factory, metrics, timebase
 from adaptive_rbf_control.config import Scenario
 import numpy as np
 
@@ -92,16 +92,16 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
     controller_input = factory.controller_input(scenario.controller, plant)
     reference = factory.make_reference(scenario.reference, plant)
     simulator = factory.make_simulator(scenario.simulator, plant)
-    nominal_ns = factory.period_ns(scenario.controller['rate_hz'])
+    nominal_ns = timebase.period_ns(scenario.controller['rate_hz'])
     for name, section in ((scenario.simulator_name, scenario.simulator),
                           ('reference', scenario.reference)):
-        if factory.period_ns(section['rate_hz']) != nominal_ns:
+        if timebase.period_ns(section['rate_hz']) != nominal_ns:
             raise ValueError('%s: controller rate_hz (%g) and %s rate_hz (%g) must be equal'
                              % (scenario.path, scenario.controller['rate_hz'], name,
                                 section['rate_hz']))
     duration_s = scenario.scenario['duration_s'] if duration_s is None else duration_s
-    steps = int(round(duration_s * factory.NS_PER_S / nominal_ns))
-    report_every = max(1, int(round(progress_every_s * factory.NS_PER_S / nominal_ns)))
+    steps = int(round(duration_s * timebase.NS_PER_S / nominal_ns))
+    report_every = max(1, int(round(progress_every_s * timebase.NS_PER_S / nominal_ns)))
 
     names = tuple(controller.internal_names)
     output_index = plant.output_index
@@ -115,9 +115,9 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
         # back with from_joint_state.
         position, velocity = simulator.joint_state()
         measured = plant.from_joint_state(position, velocity)
-        now = factory.seconds(t_ns)
+        now = timebase.seconds(t_ns)
         sample = reference.sample(now)
-        result = controller.step(now, factory.tick_dt(t_ns, previous_ns, nominal_ns),
+        result = controller.step(now, timebase.tick_dt(t_ns, previous_ns, nominal_ns),
                                  controller_input(measured), sample)
         previous_ns = t_ns
         applied = result.effort.tolist()
@@ -130,7 +130,7 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
         internals.append(result.internals)
         simulator.advance(applied)
         if progress is not None and (k + 1) % report_every == 0:
-            progress(factory.seconds(simulator.t_ns))
+            progress(timebase.seconds(simulator.t_ns))
     t, output, reference_values, effort, internal_values, state = (
         np.array(rows, dtype=float).reshape(steps, width) for rows, width in (
             (times, 1), (outputs, plant.n_outputs), (desired, plant.n_outputs),

@@ -54,9 +54,8 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
-from adaptive_rbf_control import cdr, factory, metrics
+from adaptive_rbf_control import cdr, factory, metrics, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError, load_scenario, Scenario
-from adaptive_rbf_control.nodes import common
 from adaptive_rbf_control.nodes.controller import EFFORT_INTERNAL
 import numpy as np
 import rclpy
@@ -199,11 +198,11 @@ class Watcher(Node):
     def offer_topics(self) -> None:
         """Offer a silent publisher on each recorded topic (see the module notes)."""
         for topic, kind in _RECORDED_TOPICS.items():
-            qos = common.CLOCK_QOS if topic == '/clock' else common.PUBLISHER_QOS
+            qos = ros_common.CLOCK_QOS if topic == '/clock' else ros_common.PUBLISHER_QOS
             self._placeholders.append(self.create_publisher(kind, topic, qos))
 
     def _index(self, msg: cdr.JointStateSample) -> int:
-        return (msg.sec * common.NS_PER_S + msg.nanosec + self.period_ns // 2) // self.period_ns
+        return (msg.sec * timebase.NS_PER_S + msg.nanosec + self.period_ns // 2) // self.period_ns
 
     def _on_internals(self, data: bytes) -> None:
         now = time.monotonic()
@@ -223,7 +222,7 @@ class Watcher(Node):
         if self.realtime:
             if not self.done:
                 self.rows.append(row)
-                self.stamps.append(msg.sec * common.NS_PER_S + msg.nanosec)
+                self.stamps.append(msg.sec * timebase.NS_PER_S + msg.nanosec)
                 self.elapsed_s += row[self.dt_index]
                 self.done = self.elapsed_s >= self.duration_s
             return
@@ -257,12 +256,12 @@ def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bo
         dt = internals[:, names.index('dt')] if len(internals) else np.empty(0)
         t = np.cumsum(dt) - (dt[0] if len(dt) else 0.0)
         stamps = np.array(watcher.stamps, dtype=np.int64)
-        gap_s = float(np.diff(stamps).max()) / common.NS_PER_S if len(stamps) > 1 else 0.0
+        gap_s = float(np.diff(stamps).max()) / timebase.NS_PER_S if len(stamps) > 1 else 0.0
     else:
         internals = watcher.internals[watcher.have]
-        t = np.nonzero(watcher.have)[0] * (period_ns / common.NS_PER_S)
+        t = np.nonzero(watcher.have)[0] * (period_ns / timebase.NS_PER_S)
         dt = internals[:, names.index('dt')]
-        gap_s = period_ns / common.NS_PER_S
+        gap_s = period_ns / timebase.NS_PER_S
     if len(internals) == 0:
         raise RunError('no tick was received')
     columns = ['e'] if 'e' in names else ['e_%d' % (j + 1) for j in range(len(outputs))]
@@ -289,7 +288,7 @@ def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bo
         'lost_ticks': 0 if realtime else int(watcher.steps - len(internals)),
         'duration_s': float(t[-1] - t[0]) if len(t) else 0.0,
         'rate_hz': float(len(dt) / dt.sum()) if dt.sum() > 0 else float('nan'),
-        'nominal_rate_hz': common.NS_PER_S / period_ns,
+        'nominal_rate_hz': timebase.NS_PER_S / period_ns,
         'missed_ticks': int(internals[-1, names.index('missed_ticks')]),
         'late_ticks': int(internals[-1, names.index('late_ticks')]),
         'longest_gap_s': gap_s,
@@ -332,20 +331,20 @@ class ScenarioRun:
         self.config = config
         self.realtime = realtime
         self.record = record
-        self.period_ns = factory.period_ns(scenario.controller['rate_hz'])
-        if factory.period_ns(scenario.simulator['rate_hz']) != self.period_ns:
+        self.period_ns = timebase.period_ns(scenario.controller['rate_hz'])
+        if timebase.period_ns(scenario.simulator['rate_hz']) != self.period_ns:
             raise ConfigError('%s: controller rate_hz (%g) and %s rate_hz (%g) must be equal' % (
                 config, scenario.controller['rate_hz'], scenario.simulator_name,
                 scenario.simulator['rate_hz']))
-        self.steps = int(round(duration_s * common.NS_PER_S / self.period_ns))
+        self.steps = int(round(duration_s * timebase.NS_PER_S / self.period_ns))
         self.duration_s = duration_s
         self.processes: List[NodeProcess] = []
         self.recorder: Optional[NodeProcess] = None
-        self.stop = common.StopRequest()
+        self.stop = ros_common.StopRequest()
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.watcher = Watcher(self.context, self.steps, self.period_ns, realtime, duration_s)
-        self.executor = common.make_executor(self.context)
+        self.executor = ros_common.make_executor(self.context)
         self.executor.add_node(self.watcher)
 
     def _commands(self) -> Dict[str, List[str]]:

@@ -15,7 +15,7 @@ and times that publish; from the first tick with a reader on the topic it saves 
 publish wall time) in ns, shape (K, 2). ``echo``: one node that publishes on ``pong`` every
 ``sensor_msgs/JointState`` it receives on ``ping``, with the QoS of the loop's topics. All
 spin the way the package's nodes do (the executor of
-:func:`adaptive_rbf_control.nodes.common.make_executor`, chosen by ``ADAPTIVE_RBF_EXECUTOR``,
+:func:`adaptive_rbf_control.ros_common.make_executor`, chosen by ``ADAPTIVE_RBF_EXECUTOR``,
 with ``spin_once`` and a timeout), stop on SIGINT or SIGTERM and never run longer than their
 duration or timeout.
 """
@@ -25,7 +25,7 @@ import sys
 import time
 from typing import List, Optional
 
-from adaptive_rbf_control.nodes import common
+from adaptive_rbf_control import ros_common
 import numpy as np
 import rclpy
 from rclpy.node import Node
@@ -55,8 +55,9 @@ class BarePublish(Node):
         super().__init__('bare_publish')
         self.times = np.zeros((ticks, 2), dtype=np.int64)
         self.count = 0
-        self._message = common.joint_state_serialized(['u'], effort=1)
-        self._publisher = self.create_publisher(JointState, 'bare_effort', common.PUBLISHER_QOS)
+        self._message = ros_common.joint_state_serialized(['u'], effort=1)
+        self._publisher = self.create_publisher(JointState, 'bare_effort',
+                                                ros_common.PUBLISHER_QOS)
         self.create_timer(1.0 / rate_hz, self._on_timer)
 
     def _on_timer(self) -> None:
@@ -74,16 +75,16 @@ class BareEcho(Node):
 
     def __init__(self) -> None:
         super().__init__('bare_echo')
-        self._publisher = self.create_publisher(JointState, 'pong', common.PUBLISHER_QOS)
+        self._publisher = self.create_publisher(JointState, 'pong', ros_common.PUBLISHER_QOS)
         self.create_subscription(JointState, 'ping', self._publisher.publish,
-                                 common.LATEST_QOS)
+                                 ros_common.LATEST_QOS)
 
 
-def _spin(node: Node, stop: common.StopRequest, until) -> None:
-    executor = common.make_executor()
+def _spin(node: Node, stop: ros_common.StopRequest, until) -> None:
+    executor = ros_common.make_executor()
     executor.add_node(node)
     while not stop.requested and rclpy.ok() and not until():
-        executor.spin_once(timeout_sec=common.SPIN_TIMEOUT_S)
+        executor.spin_once(timeout_sec=ros_common.SPIN_TIMEOUT_S)
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -97,7 +98,7 @@ def main(argv: Optional[List[str]] = None) -> int:
                         help='timer, publish: .npy file of the tick (and publish) times')
     parser.add_argument('--timeout', type=float, default=60.0, help='echo: longest run (s)')
     args = parser.parse_args(argv)
-    stop = common.StopRequest()
+    stop = ros_common.StopRequest()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     try:
         if args.kind in ('timer', 'publish'):

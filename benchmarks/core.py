@@ -22,7 +22,7 @@ from pathlib import Path
 import time
 from typing import Callable, Dict, List, Sequence, Tuple
 
-from adaptive_rbf_control import factory
+from adaptive_rbf_control import factory, timebase
 from adaptive_rbf_control.config import load_scenario
 from adaptive_rbf_control.offline import run_offline
 import numpy as np
@@ -100,8 +100,8 @@ def recorded_ticks(config: Path, ticks: int) -> Tuple[dict, object, List[Tick]]:
     """
     scenario = load_scenario(config)
     params = scenario.controller
-    period = factory.period_ns(params['rate_hz'])
-    result = run_offline(scenario, duration_s=ticks * period / factory.NS_PER_S)
+    period = timebase.period_ns(params['rate_hz'])
+    result = run_offline(scenario, duration_s=ticks * period / timebase.NS_PER_S)
     plant = factory.make_plant(scenario.plant)
     controller_input = factory.controller_input(params, plant)
     reference = factory.make_reference(scenario.reference, plant)
@@ -109,8 +109,8 @@ def recorded_ticks(config: Path, ticks: int) -> Tuple[dict, object, List[Tick]]:
     previous = None
     for k in range(len(result.t)):
         t_ns = k * period
-        t = factory.seconds(t_ns)
-        inputs.append((t, factory.tick_dt(t_ns, previous, period),
+        t = timebase.seconds(t_ns)
+        inputs.append((t, timebase.tick_dt(t_ns, previous, period),
                        np.array(controller_input(result.state[k]), dtype=float),
                        reference.sample(t).copy()))
         previous = t_ns

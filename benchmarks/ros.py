@@ -32,9 +32,8 @@ import sys
 import time
 from typing import Dict, Iterator, List, Optional
 
-from adaptive_rbf_control import factory
+from adaptive_rbf_control import ros_common, timebase
 from adaptive_rbf_control.config import load_scenario
-from adaptive_rbf_control.nodes import common
 from adaptive_rbf_control.offline import run_offline
 from adaptive_rbf_control.scenario import node_command, NODE_MODULES, NodeProcess, stop_processes
 import numpy as np
@@ -69,15 +68,15 @@ def cpu_seconds(pid: int) -> float:
 @contextmanager
 def executor_variable(kind: str) -> Iterator[None]:
     """Select the nodes' executor (``ADAPTIVE_RBF_EXECUTOR``) for the processes started inside."""
-    before = os.environ.get(common.EXECUTOR_VARIABLE)
-    os.environ[common.EXECUTOR_VARIABLE] = kind
+    before = os.environ.get(ros_common.EXECUTOR_VARIABLE)
+    os.environ[ros_common.EXECUTOR_VARIABLE] = kind
     try:
         yield
     finally:
         if before is None:
-            del os.environ[common.EXECUTOR_VARIABLE]
+            del os.environ[ros_common.EXECUTOR_VARIABLE]
         else:
-            os.environ[common.EXECUTOR_VARIABLE] = before
+            os.environ[ros_common.EXECUTOR_VARIABLE] = before
 
 
 def rate_config(source: Path, rate_hz: float, directory: Path) -> Path:
@@ -148,7 +147,7 @@ class Probe(Node):
             # The bare publish's one reader, read as the simulator reads effort; the probe
             # leaves effort alone, so the controller's publish also has one reader.
             self.create_subscription(JointState, 'bare_effort', lambda data: None,
-                                     common.LATEST_QOS, raw=True)
+                                     ros_common.LATEST_QOS, raw=True)
 
     def _on_internals(self, msg: JointState) -> None:
         now = time.monotonic_ns()
@@ -157,10 +156,10 @@ class Probe(Node):
         self.rows.append((now, np.frombuffer(msg.position, dtype=np.float64).copy()))
 
     def _on_state(self, msg: JointState) -> None:
-        self.state_ns.setdefault(common.to_ns(msg.header.stamp), time.monotonic_ns())
+        self.state_ns.setdefault(ros_common.to_ns(msg.header.stamp), time.monotonic_ns())
 
     def _on_effort(self, msg: JointState) -> None:
-        self.effort_ns.setdefault(common.to_ns(msg.header.stamp), time.monotonic_ns())
+        self.effort_ns.setdefault(ros_common.to_ns(msg.header.stamp), time.monotonic_ns())
 
 
 class _Session:
@@ -169,7 +168,7 @@ class _Session:
     def __init__(self) -> None:
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.executor = common.make_executor(self.context)
+        self.executor = ros_common.make_executor(self.context)
         self.processes: List[NodeProcess] = []
 
     def start(self, name: str, command: List[str]) -> NodeProcess:
@@ -234,7 +233,7 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
     rate_hz : float
         Rate of every node.
     executor : {'events', 'single', 'multi'}
-        The nodes' executor (and the probe's), :data:`common.EXECUTORS`.
+        The nodes' executor (and the probe's), :data:`ros_common.EXECUTORS`.
     trigger : {'timer', 'state'}
         The controller's trigger.
     duration_s, warmup_s : float
@@ -290,7 +289,7 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
         floor_times = np.load(floor_out)
         if beside == 'timer':  # tick times
             ticks = floor_times[(floor_times >= start_ns) & (floor_times <= end_ns)]
-            beside_stats = period_stats(np.diff(ticks), factory.period_ns(rate_hz))
+            beside_stats = period_stats(np.diff(ticks), timebase.period_ns(rate_hz))
         else:  # (tick time, publish time) rows
             ticks = floor_times[:, 0]
             publishes = floor_times[(ticks >= start_ns) & (ticks <= end_ns), 1]
@@ -301,8 +300,8 @@ def run_loop(config: Path, rate_hz: float, executor: str, trigger: str, duration
     window = np.array([row for stamp, row in probe.rows if start_ns <= stamp <= end_ns])
     if len(window) < 2:
         raise BenchmarkError('the controller published %d ticks in the window' % len(window))
-    period_ns = factory.period_ns(rate_hz)
-    dt_ns = np.rint(window[:, names.index('dt')] * common.NS_PER_S)
+    period_ns = timebase.period_ns(rate_hz)
+    dt_ns = np.rint(window[:, names.index('dt')] * timebase.NS_PER_S)
     compute = window[:, names.index('compute_time')]
     # The callback's thread CPU time: wall time less the time the thread was preempted.
     compute_cpu = window[:, names.index('compute_cpu_time')]
@@ -337,8 +336,8 @@ def run_bare_timer(rate_hz: float, executor: str, duration_s: float, warmup_s: f
         subprocess.run(command, check=True, timeout=warmup_s + duration_s + 60.0,
                        stdin=subprocess.DEVNULL)
     times = np.load(out)
-    times = times[times >= times[0] + int(warmup_s * common.NS_PER_S)]
-    return period_stats(np.diff(times), factory.period_ns(rate_hz))
+    times = times[times >= times[0] + int(warmup_s * timebase.NS_PER_S)]
+    return period_stats(np.diff(times), timebase.period_ns(rate_hz))
 
 
 class _Pinger(Node):
@@ -350,9 +349,9 @@ class _Pinger(Node):
         self.sent: Dict[int, int] = {}
         self.round_trips: List[tuple] = []
         self.count = 0  # the ping's number, in its stamp's nanoseconds (up to 1e9 pings)
-        self.publisher = self.create_publisher(JointState, 'ping', common.PUBLISHER_QOS)
+        self.publisher = self.create_publisher(JointState, 'ping', ros_common.PUBLISHER_QOS)
         self.pong = self.create_subscription(JointState, 'pong', self._on_pong,
-                                             common.LATEST_QOS)
+                                             ros_common.LATEST_QOS)
         self.create_timer(1.0 / rate_hz, self._on_timer)
 
     def _on_timer(self) -> None:
@@ -365,7 +364,7 @@ class _Pinger(Node):
 
     def _on_pong(self, msg: JointState) -> None:
         now = time.monotonic_ns()
-        sent = self.sent.pop(common.to_ns(msg.header.stamp), None)
+        sent = self.sent.pop(ros_common.to_ns(msg.header.stamp), None)
         if sent is not None:
             self.round_trips.append((now, now - sent))
 

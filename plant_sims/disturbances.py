@@ -18,11 +18,10 @@ import math
 from types import MappingProxyType
 from typing import ClassVar, Sequence, Union
 
+from adaptive_rbf_control.timebase import NS_PER_S
 from plant_sims.base import finite_number
 
 Magnitude = Union[float, tuple[float, ...]]
-
-_NS_PER_S = 1_000_000_000
 
 
 def _magnitude(owner: str, value: object) -> Magnitude:
@@ -38,7 +37,7 @@ def _magnitude(owner: str, value: object) -> Magnitude:
 
 def _to_ns(seconds: float) -> int:
     """Convert seconds to the nearest integer nanosecond (the simulator's time base)."""
-    return round(seconds * _NS_PER_S)
+    return round(seconds * NS_PER_S)
 
 
 class OutputDisturbance(ABC):
@@ -163,7 +162,7 @@ class SineDisturbance(OutputDisturbance):
         object.__setattr__(self, 'magnitude', _magnitude(owner, self.magnitude))
         object.__setattr__(self, '_start_ns', _to_ns(start_s))
         object.__setattr__(self, '_end_ns', _to_ns(start_s + duration_s))
-        object.__setattr__(self, '_omega_per_ns', 2.0 * math.pi * frequency_hz / _NS_PER_S)
+        object.__setattr__(self, '_omega_per_ns', 2.0 * math.pi * frequency_hz / NS_PER_S)
 
     def profile(self, t_ns: int) -> float:
         """Return sin(2 pi f (t - start)) in the window, 0 before, the end value after."""

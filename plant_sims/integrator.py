@@ -4,12 +4,10 @@ import math
 import numbers
 from typing import Iterable, Optional
 
+from adaptive_rbf_control.timebase import NS_PER_S
 import numpy as np
-
 from plant_sims.base import ArrayLike, PlantModel, PlantOutOfRange
 from plant_sims.disturbances import OutputDisturbance
-
-_NS_PER_S = 1_000_000_000
 
 
 def _is_integer(value: object) -> bool:
@@ -66,7 +64,7 @@ class Simulator:
         if not _is_integer(substeps) or substeps < 1:
             raise ValueError(f'substeps must be an integer >= 1 (got {substeps!r})')
         self._substeps = int(substeps)
-        self._h = self._period_ns / _NS_PER_S / substeps
+        self._h = self._period_ns / NS_PER_S / substeps
         self._check = bool(check_valid)
         if initial_state is None:
             initial_state = plant.default_initial_state
@@ -108,9 +106,9 @@ class Simulator:
                 raise ValueError(f'period_ns must be an integer >= 1 (got {period_ns!r})')
             return int(period_ns)
         if isinstance(dt, bool) or not isinstance(dt, numbers.Real) or not (
-                math.isfinite(dt) and round(dt * _NS_PER_S) >= 1):
+                math.isfinite(dt) and round(dt * NS_PER_S) >= 1):
             raise ValueError(f'dt must be a finite number of seconds >= 1e-9 (got {dt!r})')
-        return round(dt * _NS_PER_S)
+        return round(dt * NS_PER_S)
 
     def _disturbed(self, state: list[float], t_ns: int) -> tuple[list[float], list[float]]:
         """Add the disturbances' jumps up to `t_ns` to `state`; return it and the new profiles."""
@@ -174,7 +172,7 @@ class Simulator:
                 self._plant.check_valid(s)
             except PlantOutOfRange as error:
                 raise PlantOutOfRange(
-                    f'at t = {t_ns / _NS_PER_S} s (step {step_index}): {error}') from error
+                    f'at t = {t_ns / NS_PER_S} s (step {step_index}): {error}') from error
         self._state = s
         self._effort = u
         self._step_index = step_index
@@ -213,7 +211,7 @@ class Simulator:
     @property
     def t(self) -> float:
         """Return the simulation time (s), t_ns / 1e9."""
-        return self.t_ns / _NS_PER_S
+        return self.t_ns / NS_PER_S
 
     @property
     def period_ns(self) -> int:
@@ -223,7 +221,7 @@ class Simulator:
     @property
     def dt(self) -> float:
         """Return the controller period (s)."""
-        return self._period_ns / _NS_PER_S
+        return self._period_ns / NS_PER_S
 
     @property
     def substeps(self) -> int:

@@ -72,9 +72,8 @@ import sys
 import time
 from typing import List, Optional
 
-from adaptive_rbf_control import cdr, factory, guards, parameters
+from adaptive_rbf_control import cdr, factory, guards, parameters, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
-from adaptive_rbf_control.nodes import common
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from plant_sims.base import PlantOutOfRange
@@ -120,19 +119,19 @@ class SimulatorNode(Node):
     def __init__(self, node_name: str, plant_name: str,
                  argv: Optional[List[str]] = None) -> None:
         super().__init__(node_name)
-        values, sources = common.declare_table(self, parameters.SIMULATOR, argv)
+        values, sources = ros_common.declare_table(self, parameters.SIMULATOR, argv)
         try:
             plant = factory.make_plant(plant_name)
             self._simulator = factory.make_simulator(values, plant)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
         period_ns = self._simulator.period_ns
-        timeout_ns = round(values['effort_timeout_s'] * common.NS_PER_S)
+        timeout_ns = round(values['effort_timeout_s'] * timebase.NS_PER_S)
         if timeout_ns < 2 * period_ns:
             raise ConfigError('%s: effort_timeout_s: must be at least 2 periods of rate_hz = '
                               '%g Hz, %g s (got %g)' % (
                                   sources.where('effort_timeout_s'), values['rate_hz'],
-                                  2 * period_ns / common.NS_PER_S, values['effort_timeout_s']))
+                                  2 * period_ns / timebase.NS_PER_S, values['effort_timeout_s']))
         self._watchdog = guards.Watchdog(timeout_ns)
         self._effort_check = guards.EffortCheck(plant.input_names)
         self._hold = values['safe_effort'] == 'hold'
@@ -148,11 +147,11 @@ class SimulatorNode(Node):
         self._clock_steps = max(1, round(values['rate_hz'] / values['clock_rate_hz']))
         n_joints = len(plant.joint_names)
         # Kept serialized: each step writes the stamp and the values into the bytes.
-        self._state_out = common.joint_state_serialized(
+        self._state_out = ros_common.joint_state_serialized(
             plant.joint_names, position=n_joints, velocity=n_joints, effort=plant.n_inputs)
         self._position, self._velocity, self._applied = self._state_out.views
         clock = Clock()
-        self._clock_out = common.SerializedMessage(clock, [], clock.clock)
+        self._clock_out = ros_common.SerializedMessage(clock, [], clock.clock)
         self._latest = np.zeros(plant.n_inputs)
         self._latest_ns = -1  # stamp of the state the latest effort was computed from
         self._published_ns = -2  # stamp of the latest state published after the start
@@ -167,19 +166,19 @@ class SimulatorNode(Node):
         self._created = time.monotonic()
         self._published = self._created
 
-        self._state_pub = self.create_publisher(JointState, 'state', common.PUBLISHER_QOS)
+        self._state_pub = self.create_publisher(JointState, 'state', ros_common.PUBLISHER_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # Raw: read from the bytes (cdr), an effort costs the loop's critical path about 13 us
         # less than as a message object.
-        self.create_subscription(JointState, 'effort', self._on_effort, common.LATEST_QOS,
+        self.create_subscription(JointState, 'effort', self._on_effort, ros_common.LATEST_QOS,
                                  raw=True)
-        steady = common.steady_clock()
+        steady = ros_common.steady_clock()
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         if self._lockstep:
-            self._clock_pub = self.create_publisher(Clock, '/clock', common.CLOCK_QOS)
+            self._clock_pub = self.create_publisher(Clock, '/clock', ros_common.CLOCK_QOS)
             self.create_timer(_WATCH_PERIOD_S, self._watch, clock=steady)
         else:
-            self.create_timer(self._period_ns / common.NS_PER_S, self._on_wall_tick,
+            self.create_timer(self._period_ns / timebase.NS_PER_S, self._on_wall_tick,
                               clock=steady)
         # The first log call of a process takes about 50 ms (rclpy's caller lookup fills
         # inspect's caches): made here, not when the watchdog trips.
@@ -216,7 +215,7 @@ class SimulatorNode(Node):
         episode_ns = self._watchdog.feed(time.monotonic_ns())
         if episode_ns is not None:
             self.get_logger().info('effort again after %.3f s without: applying it' % (
-                episode_ns / common.NS_PER_S))
+                episode_ns / timebase.NS_PER_S))
             self._publish_diagnostics()
         return np.array(msg.effort)
 
@@ -249,7 +248,7 @@ class SimulatorNode(Node):
             self._refuse(str(error))
             return
         if self._lockstep:
-            if msg.sec * common.NS_PER_S + msg.nanosec != self._simulator.t_ns:
+            if msg.sec * timebase.NS_PER_S + msg.nanosec != self._simulator.t_ns:
                 return  # an effort for an earlier step, sent again
             effort = self._effort_of(msg)
             if effort is None or not self._advance(effort):
@@ -261,7 +260,7 @@ class SimulatorNode(Node):
         if effort is None:
             return
         self._latest[:] = effort
-        self._latest_ns = msg.sec * common.NS_PER_S + msg.nanosec
+        self._latest_ns = msg.sec * timebase.NS_PER_S + msg.nanosec
         self._have_effort = True
         if self._waiting and self._latest_ns == self._published_ns:
             self._waiting = False
@@ -283,7 +282,7 @@ class SimulatorNode(Node):
             self.get_logger().warning(
                 'no effort for step %d (t = %.6f s) for %g s: lockstep waits for it' % (
                     self._simulator.step_index, self._simulator.t,
-                    self._watchdog.timeout_ns / common.NS_PER_S))
+                    self._watchdog.timeout_ns / timebase.NS_PER_S))
             self._publish_diagnostics()
         if now - self._published > REPUBLISH_S:
             self._publish_step(clock=True)
@@ -336,7 +335,7 @@ class SimulatorNode(Node):
         """Say that an episode without effort began: the safe effort is integrated from now."""
         self.get_logger().warning(
             'no effort for %g s: integrating %s effort %s until one comes' % (
-                self._watchdog.timeout_ns / common.NS_PER_S,
+                self._watchdog.timeout_ns / timebase.NS_PER_S,
                 'the last' if self._hold else 'zero', list(self._latest)))
         self._publish_diagnostics()
 
@@ -389,7 +388,7 @@ class SimulatorNode(Node):
 
 def _main(node_name: str, args: Optional[List[str]]) -> int:
     plant = SIMULATORS[node_name]
-    return common.run(lambda: SimulatorNode(node_name, plant, args), node_name, args)
+    return ros_common.run(lambda: SimulatorNode(node_name, plant, args), node_name, args)
 
 
 def siso_main(args: Optional[List[str]] = None) -> int:

@@ -1,6 +1,6 @@
 """Building a loop's objects from parameter dicts: the checks that span several parameters."""
 
-from adaptive_rbf_control import factory, parameters
+from adaptive_rbf_control import factory, parameters, timebase
 from adaptive_rbf_control.config import load_scenario, scenario_dir
 from adaptive_rbf_control.offline import run_offline
 import numpy as np
@@ -31,11 +31,11 @@ def test_operating_point_of_the_mems_is_the_papers():
 
 
 def test_tick_dt_uses_integer_nanoseconds():
-    period = factory.period_ns(1000.0)
+    period = timebase.period_ns(1000.0)
     assert period == 1_000_000
-    assert factory.tick_dt(5 * period, None, period) == 0.001
-    assert factory.tick_dt(5 * period, 3 * period, period) == 0.002
-    assert factory.seconds(123 * period) == 0.123
+    assert timebase.tick_dt(5 * period, None, period) == 0.001
+    assert timebase.tick_dt(5 * period, 3 * period, period) == 0.002
+    assert timebase.seconds(123 * period) == 0.123
 
 
 @pytest.mark.parametrize('section', ['simulator', 'reference'])

@@ -236,7 +236,7 @@ class Probe:
     """A node in the test process: watches the loop, times arrivals, publishes crafted input."""
 
     def __init__(self, context) -> None:
-        from adaptive_rbf_control.nodes import common
+        from adaptive_rbf_control import ros_common
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -253,10 +253,11 @@ class Probe:
                                  ('state', JointState, 'state'),
                                  ('diagnostics', DiagnosticArray, '/diagnostics')):
             self.node.create_subscription(kind, topic, self._keeper(key), qos)
-        self.state_pub = self.node.create_publisher(JointState, 'state', common.PUBLISHER_QOS)
+        self.state_pub = self.node.create_publisher(JointState, 'state', ros_common.PUBLISHER_QOS)
         self.reference_pub = self.node.create_publisher(JointTrajectory, 'reference',
-                                                        common.PUBLISHER_QOS)
-        self.effort_pub = self.node.create_publisher(JointState, 'effort', common.PUBLISHER_QOS)
+                                                        ros_common.PUBLISHER_QOS)
+        self.effort_pub = self.node.create_publisher(JointState, 'effort',
+                                                     ros_common.PUBLISHER_QOS)
 
     def _keeper(self, key: str):
         def keep(msg) -> None:
@@ -769,7 +770,7 @@ def test_safe_effort_hold_keeps_the_last_effort(node_processes, probe):
     Once their inputs stop, the controller keeps publishing its last effort and the simulator
     keeps integrating the last effort it received; both report it.
     """
-    from adaptive_rbf_control.nodes import common
+    from adaptive_rbf_control import ros_common
     from sensor_msgs.msg import JointState
     node_processes('controller', *CONTROLLER, '--ros-args', '-p', 'safe_effort:=hold',
                    '-p', 'state_timeout_s:=0.05')
@@ -779,7 +780,7 @@ def test_safe_effort_hold_keeps_the_last_effort(node_processes, probe):
     states = []
     probe.node.create_subscription(JointState, '/plant/state', states.append, 1000)
     effort_pub = probe.node.create_publisher(JointState, '/plant/effort',
-                                             common.PUBLISHER_QOS)
+                                             ros_common.PUBLISHER_QOS)
     probe.spin_until(lambda: probe.state_pub.get_subscription_count() > 0
                      and probe.reference_pub.get_subscription_count() > 0
                      and effort_pub.get_subscription_count() > 0, 'both nodes')

@@ -14,8 +14,7 @@ from pathlib import Path
 import signal
 import time
 
-from adaptive_rbf_control import factory, parameters
-from adaptive_rbf_control.nodes import common
+from adaptive_rbf_control import factory, parameters, ros_common, timebase
 from adaptive_rbf_control.nodes.controller import LOOP_INTERNALS
 from diagnostic_msgs.msg import DiagnosticArray
 from plant_sims import make_plant
@@ -279,23 +278,23 @@ def test_bad_configuration_is_one_line(node_processes, tmp_path):
 
 
 def _stamp_ns(msg) -> int:
-    return common.to_ns(msg.header.stamp)
+    return ros_common.to_ns(msg.header.stamp)
 
 
 def _stamped(msg, t_ns: int):
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, common.NS_PER_S)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, timebase.NS_PER_S)
     return msg
 
 
 def _clock(t_ns: int) -> Clock:
     msg = Clock()
-    msg.clock.sec, msg.clock.nanosec = divmod(t_ns, common.NS_PER_S)
+    msg.clock.sec, msg.clock.nanosec = divmod(t_ns, timebase.NS_PER_S)
     return msg
 
 
 def _points(msg):
     """Return [(instant ns, [positions, velocities, accelerations])] of a reference message."""
-    return [(_stamp_ns(msg) + common.to_ns(point.time_from_start),
+    return [(_stamp_ns(msg) + ros_common.to_ns(point.time_from_start),
              [list(point.positions), list(point.velocities), list(point.accelerations)])
             for point in msg.points]
 
@@ -319,7 +318,7 @@ def test_reference_publishes_ahead_of_clock(node_processes, probe):
     subscription = probe.node.create_subscription(
         JointTrajectory, 'reference', received.append,
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    clock = probe.node.create_publisher(Clock, '/clock', common.CLOCK_QOS)
+    clock = probe.node.create_publisher(Clock, '/clock', ros_common.CLOCK_QOS)
     # Two subscriptions of /clock: the node's own and rclpy's time source.
     probe.spin_until(lambda: clock.get_subscription_count() >= 2
                      and subscription.get_publisher_count() > 0, 'the reference node')
@@ -350,7 +349,7 @@ def test_reference_publishes_ahead_of_clock(node_processes, probe):
         points = _points(answer[0])
         assert [instant for instant, _ in points] == instants, t_ns
         for instant, fields in points:
-            assert fields == reference.sample(factory.seconds(instant)).T.tolist(), instant
+            assert fields == reference.sample(timebase.seconds(instant)).T.tolist(), instant
     log = reference_node.stderr()
     assert 'came after the samples published ahead' in log
     assert 'not a whole number of periods' in log
@@ -361,7 +360,7 @@ def _sine_t_ns(msg) -> int:
     """Return t (ns, in [0, 1 s)) of the default y_d = sin(2 pi t) from its y_d and y_d'."""
     point, = msg.points
     turns = math.atan2(point.positions[0], point.velocities[0] / (2.0 * math.pi)) / (2 * math.pi)
-    return round((turns % 1.0) * common.NS_PER_S)
+    return round((turns % 1.0) * timebase.NS_PER_S)
 
 
 def _subscribes(probe: Probe, topic: str, node_name: str) -> bool:
@@ -384,7 +383,7 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     subscription = probe.node.create_subscription(
         JointTrajectory, 'reference', received.append,
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    effort = probe.node.create_publisher(JointState, 'effort', common.PUBLISHER_QOS)
+    effort = probe.node.create_publisher(JointState, 'effort', ros_common.PUBLISHER_QOS)
     probe.spin_until(lambda: len(received) >= 300, '300 samples before any effort')
     held = [(list(m.points[0].positions), list(m.points[0].velocities)) for m in received]
     assert held == [([0.0], [2.0 * math.pi])] * len(held), 'y_d moved before the loop closed'
@@ -399,7 +398,7 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     starts = {_stamp_ns(m) - _sine_t_ns(m) for m in moving[:200]}
     assert len(moving) >= 200 and max(starts) - min(starts) <= 1000, sorted(starts)
     start_ns = min(starts)
-    assert sent_ns <= start_ns <= sent_ns + 0.5 * common.NS_PER_S, (start_ns - sent_ns)
+    assert sent_ns <= start_ns <= sent_ns + 0.5 * timebase.NS_PER_S, (start_ns - sent_ns)
     assert all(m.points[0].positions[0] == 0.0 for m in received if _stamp_ns(m) < start_ns)
     probe.spin_until(lambda: not _subscribes(probe, '/effort', 'reference'),
                      'the effort subscription to go', 10.0)
@@ -430,10 +429,10 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
     controller = node_processes('controller', *CONTROLLER, '--ros-args', '-p',
                                 'use_sim_time:=true', '-p', 'trigger:=state', '-p',
                                 'stamp_tolerance_s:=0.001', '-p', 'state_timeout_s:=60.0')
-    state_pub = probe.node.create_publisher(JointState, 'state', common.PUBLISHER_QOS)
+    state_pub = probe.node.create_publisher(JointState, 'state', ros_common.PUBLISHER_QOS)
     reference_pub = probe.node.create_publisher(JointTrajectory, 'reference',
-                                                common.PUBLISHER_QOS)
-    clock = probe.node.create_publisher(Clock, '/clock', common.CLOCK_QOS)
+                                                ros_common.PUBLISHER_QOS)
+    clock = probe.node.create_publisher(Clock, '/clock', ros_common.CLOCK_QOS)
     probe.spin_until(lambda: state_pub.get_subscription_count() > 0
                      and reference_pub.get_subscription_count() > 0
                      and clock.get_subscription_count() > 0
@@ -546,12 +545,12 @@ def test_every_scenario_has_a_launch_file():
     ('events', 'EventsExecutor'), ('single', 'SingleThreadedExecutor'),
     ('multi', 'MultiThreadedExecutor')])
 def test_executor_is_chosen_by_the_environment(monkeypatch, rclpy_context, kind, executor):
-    monkeypatch.setenv(common.EXECUTOR_VARIABLE, kind)
-    assert type(common.make_executor(rclpy_context)).__name__ == executor
+    monkeypatch.setenv(ros_common.EXECUTOR_VARIABLE, kind)
+    assert type(ros_common.make_executor(rclpy_context)).__name__ == executor
 
 
 def test_unknown_executor_is_refused_with_what_is_allowed(monkeypatch, rclpy_context):
-    monkeypatch.setenv(common.EXECUTOR_VARIABLE, 'fast')
+    monkeypatch.setenv(ros_common.EXECUTOR_VARIABLE, 'fast')
     allowed = r"ADAPTIVE_RBF_EXECUTOR must be one of events, single, multi \(got 'fast'\)"
     with pytest.raises(ValueError, match=allowed):
-        common.make_executor(rclpy_context)
+        ros_common.make_executor(rclpy_context)

@@ -30,7 +30,7 @@ Trigger. ``trigger: state`` computes once per state stamp. With ``use_sim_time``
 with the reference stamped exactly as the state, once both are in (whichever arrives second
 triggers): with a lockstep simulator, that is one tick per simulated period, exactly, and the
 loop gives the offline runner's numbers (the same calls on the same doubles: the state through
-``plant.from_joint_state``, the reference as published, dt from :func:`factory.tick_dt` of the
+``plant.from_joint_state``, the reference as published, dt from :func:`timebase.tick_dt` of the
 state stamps, t = stamp in seconds). The reference node publishes the samples of the next
 steps ahead, several in a message, on the simulator's ``/clock``
 (:mod:`adaptive_rbf_control.nodes.reference`), so a step's sample is usually in before its
@@ -107,9 +107,8 @@ import sys
 import time
 from typing import Dict, List, Optional, Tuple
 
-from adaptive_rbf_control import cdr, factory, guards, parameters
+from adaptive_rbf_control import cdr, factory, guards, parameters, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
-from adaptive_rbf_control.nodes import common
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -182,7 +181,7 @@ class ControllerNode(Node):
     def __init__(self, argv: Optional[List[str]] = None) -> None:
         super().__init__('controller')
         self._specs = {spec.name: spec for spec in parameters.CONTROLLER}
-        values, sources = common.declare_table(self, parameters.CONTROLLER, argv)
+        values, sources = ros_common.declare_table(self, parameters.CONTROLLER, argv)
         try:
             plant = factory.make_plant(values['plant'])
             controller = factory.make_controller(values, plant)
@@ -191,13 +190,13 @@ class ControllerNode(Node):
             spare = None if values['law'] == 'lqr' else factory.make_controller(values, plant)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
-        period_ns = factory.period_ns(values['rate_hz'])
-        timeout_ns = round(values['state_timeout_s'] * common.NS_PER_S)
+        period_ns = timebase.period_ns(values['rate_hz'])
+        timeout_ns = round(values['state_timeout_s'] * timebase.NS_PER_S)
         if timeout_ns < 2 * period_ns:
             raise ConfigError('%s: state_timeout_s: must be at least 2 periods of rate_hz = %g '
                               'Hz, %g s (got %g)' % (
                                   sources.where('state_timeout_s'), values['rate_hz'],
-                                  2 * period_ns / common.NS_PER_S, values['state_timeout_s']))
+                                  2 * period_ns / timebase.NS_PER_S, values['state_timeout_s']))
         self._values = values
         self._plant = plant
         self._controller = controller
@@ -215,7 +214,7 @@ class ControllerNode(Node):
         # Reference columns the law needs: y_d^(0..order) (the PID uses y_d and y_d').
         self._reference_check = guards.TrajectoryCheck(
             plant.output_names, getattr(controller, 'order', 1) + 1, MAX_REFERENCE_POINTS)
-        tolerance_ns = round(values['stamp_tolerance_s'] * common.NS_PER_S)
+        tolerance_ns = round(values['stamp_tolerance_s'] * timebase.NS_PER_S)
         self._state_stamps = guards.StampCheck(tolerance_ns)
         self._reference_stamps = guards.StampCheck(
             tolerance_ns + (period_ns if self._sim_time else 0))
@@ -228,11 +227,11 @@ class ControllerNode(Node):
         names = tuple(controller.internal_names)
         self._n_internals = len(names)
         # Kept serialized: each tick writes the stamp and the values into the bytes.
-        self._effort_out = common.joint_state_serialized(plant.input_names,
-                                                         effort=plant.n_inputs)
+        self._effort_out = ros_common.joint_state_serialized(plant.input_names,
+                                                             effort=plant.n_inputs)
         self._effort = self._effort_out.views[2]
         loop_names = LOOP_INTERNALS + tuple(EFFORT_INTERNAL % name for name in plant.input_names)
-        self._internals_out = common.joint_state_serialized(
+        self._internals_out = ros_common.joint_state_serialized(
             names + loop_names, position=len(names) + len(loop_names))
         self._internals = self._internals_out.views[0]
         # Where the loop internals (dt, compute_time, ..., the effort) sit in the bytes.
@@ -262,15 +261,15 @@ class ControllerNode(Node):
         self._compute_max = 0.0
         self._last_report = (time.monotonic(), 0, 0, 0, 0)
 
-        self._effort_pub = self.create_publisher(JointState, 'effort', common.PUBLISHER_QOS)
+        self._effort_pub = self.create_publisher(JointState, 'effort', ros_common.PUBLISHER_QOS)
         self._internals_pub = self.create_publisher(JointState, 'controller/internals',
-                                                    common.PUBLISHER_QOS)
+                                                    ros_common.PUBLISHER_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # Raw, as the reference: read from the bytes, a state costs the loop's critical path
         # about 13 us less than as a message object (measured: 6 against 19 us).
-        self.create_subscription(JointState, 'state', self._on_state, common.LATEST_QOS,
+        self.create_subscription(JointState, 'state', self._on_state, ros_common.LATEST_QOS,
                                  raw=True)
-        reference_qos = common.LATEST_QOS
+        reference_qos = ros_common.LATEST_QOS
         if self._sim_time:
             reference_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=REFERENCE_DEPTH,
                                        reliability=ReliabilityPolicy.RELIABLE,
@@ -283,15 +282,15 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if self._trigger == 'timer':
             # In wall time a monotonic timer and clock: an NTP step cannot move the ticks.
-            self.create_timer(self._period_ns / common.NS_PER_S, self._on_timer,
-                              clock=None if self._sim_time else common.steady_clock())
+            self.create_timer(self._period_ns / timebase.NS_PER_S, self._on_timer,
+                              clock=None if self._sim_time else ros_common.steady_clock())
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
-                          clock=common.steady_clock())
+                          clock=ros_common.steady_clock())
         # A tick of a wall-time timer checks the watchdog itself; otherwise nothing ticks
         # while the input is missing, so a steady timer does.
         if self._trigger != 'timer' or self._sim_time:
-            self.create_timer(timeout_ns / 2 / common.NS_PER_S, self._watch,
-                              clock=common.steady_clock())
+            self.create_timer(timeout_ns / 2 / timebase.NS_PER_S, self._watch,
+                              clock=ros_common.steady_clock())
         # The first log call of a process takes about 50 ms (rclpy's caller lookup fills
         # inspect's caches): made here, not when the watchdog trips.
         self.get_logger().info('%s on %s, trigger %s at %g Hz; watchdog %g s, safe effort %s' % (
@@ -309,7 +308,7 @@ class ControllerNode(Node):
         except cdr.CdrError as error:
             self._refuse('state', str(error))
             return
-        stamp_ns = msg.sec * common.NS_PER_S + msg.nanosec
+        stamp_ns = msg.sec * timebase.NS_PER_S + msg.nanosec
         problem = (self._state_check.problem(msg.name, msg.position, msg.velocity)
                    or self._state_stamps.problem(stamp_ns, self._clock_ns()))
         if problem is not None:
@@ -341,7 +340,7 @@ class ControllerNode(Node):
             return
         points = msg.points
         offsets = msg.times_from_start
-        stamp_ns = msg.sec * common.NS_PER_S + msg.nanosec
+        stamp_ns = msg.sec * timebase.NS_PER_S + msg.nanosec
         problem = self._reference_check.problem(msg.joint_names, points, offsets)
         if problem is None:
             last_ns = stamp_ns + offsets[-1]
@@ -387,7 +386,7 @@ class ControllerNode(Node):
         t_ns = self._state_ns
         previous = self._previous_ns
         self._count(t_ns, previous)
-        self._compute(factory.seconds(t_ns), factory.tick_dt(t_ns, previous, self._period_ns),
+        self._compute(timebase.seconds(t_ns), timebase.tick_dt(t_ns, previous, self._period_ns),
                       reference, started_ns, started_cpu_ns)
         self._computed_ns = self._previous_ns = t_ns
 
@@ -412,8 +411,8 @@ class ControllerNode(Node):
         if reference is None:
             reference = self._reference_array(self._reference_point,
                                               self._state_ns - self._reference_ns)
-        self._compute(factory.seconds(now_ns - self._first_tick_ns),
-                      factory.tick_dt(now_ns, previous, self._period_ns), reference, started_ns,
+        self._compute(timebase.seconds(now_ns - self._first_tick_ns),
+                      timebase.tick_dt(now_ns, previous, self._period_ns), reference, started_ns,
                       started_cpu_ns)
 
     def _count(self, t_ns: int, previous: Optional[int]) -> None:
@@ -461,11 +460,11 @@ class ControllerNode(Node):
         publish_ns = time.perf_counter_ns()
         self._effort_out.publish(self._effort_pub)
         published_ns = time.perf_counter_ns()
-        compute_cpu_s = (time.thread_time_ns() - started_cpu_ns) / common.NS_PER_S
-        compute_s = (published_ns - started_ns) / common.NS_PER_S
+        compute_cpu_s = (time.thread_time_ns() - started_cpu_ns) / timebase.NS_PER_S
+        compute_s = (published_ns - started_ns) / timebase.NS_PER_S
         rejected = self._rejected_messages
         self._pack_loop(self._internals_out.buffer, self._loop_offset, dt, compute_s,
-                        compute_cpu_s, (published_ns - publish_ns) / common.NS_PER_S,
+                        compute_cpu_s, (published_ns - publish_ns) / timebase.NS_PER_S,
                         self._missed, self._late,
                         rejected['state'] + rejected['reference'], *self._effort)
         self._internals_out.set_stamp(self._state_ns)
@@ -498,7 +497,7 @@ class ControllerNode(Node):
                 reference[:, k] = fields[k]
             return reference
         # A few outputs and derivatives: plain floats are quicker than numpy calls here.
-        shift = shift_ns / common.NS_PER_S
+        shift = shift_ns / timebase.NS_PER_S
         for k in range(order + 1):
             moved = list(fields[k])
             term = 1.0
@@ -540,7 +539,7 @@ class ControllerNode(Node):
         episode_ns = self._watchdogs[topic].feed(time.monotonic_ns())
         if episode_ns is not None:
             self.get_logger().info('valid %s again after %.3f s without: control resumes' % (
-                topic, episode_ns / common.NS_PER_S))
+                topic, episode_ns / timebase.NS_PER_S))
             self._publish_diagnostics(periodic=False)
 
     def _watch(self) -> bool:
@@ -557,7 +556,7 @@ class ControllerNode(Node):
 
     def _trip(self, topic: str) -> None:
         """Start a stale episode of ``topic``: forget what belonged to the old time base."""
-        timeout_s = self._watchdogs[topic].timeout_ns / common.NS_PER_S
+        timeout_s = self._watchdogs[topic].timeout_ns / timebase.NS_PER_S
         if self._sim_time:
             action = 'waiting (simulated time: nothing is integrated without an effort)'
         elif not self._ticks:
@@ -665,7 +664,7 @@ class ControllerNode(Node):
             status.message = '%d ticks missed' % (self._missed - missed)
         age = math.inf
         if self._state_msg is not None:
-            age = (self.get_clock().now().nanoseconds - self._state_ns) / common.NS_PER_S
+            age = (self.get_clock().now().nanoseconds - self._state_ns) / timebase.NS_PER_S
         entries = [
             ('law', self._values['law']), ('plant', self._plant.name),
             ('trigger', self._trigger), ('time', 'sim' if self._sim_time else 'wall'),
@@ -704,7 +703,7 @@ class ControllerNode(Node):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the controller node until SIGINT or SIGTERM; return the exit status."""
-    return common.run(lambda: ControllerNode(args), 'controller', args)
+    return ros_common.run(lambda: ControllerNode(args), 'controller', args)
 
 
 if __name__ == '__main__':

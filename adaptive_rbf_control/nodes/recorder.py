@@ -35,9 +35,8 @@ import sys
 import time
 from typing import Dict, List, Optional, Tuple
 
-from adaptive_rbf_control import parameters
+from adaptive_rbf_control import parameters, ros_common
 from adaptive_rbf_control.config import check_parameter_files, ConfigError
-from adaptive_rbf_control.nodes import common
 from adaptive_rbf_control.recording import (
     PARAMETERS_METADATA_NAME, parameters_record, QosProfile, RecordingError, RecordingWriter)
 from rcl_interfaces.msg import ParameterType
@@ -180,7 +179,7 @@ class Recorder(Node):
         super().__init__('recorder', **kwargs)
         # Declared from the table, as the other nodes are: a wrong type, a value out of range
         # or an unknown key in a parameters file stops the recorder with one line.
-        values, _ = common.declare_table(self, parameters.RECORDER)
+        values, _ = ros_common.declare_table(self, parameters.RECORDER)
         output = values['output'] or datetime.now().strftime('recording_%Y%m%d-%H%M%S.mcap')
         self._wanted = [self.resolve_topic_name(name) for name in values['topics']]
         self._discovery_timeout = values['discovery_timeout_s']

@@ -60,9 +60,8 @@ something else than this loop.
 import sys
 from typing import Dict, List, Optional
 
-from adaptive_rbf_control import factory, parameters
+from adaptive_rbf_control import factory, parameters, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
-from adaptive_rbf_control.nodes import common
 from builtin_interfaces.msg import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -91,7 +90,7 @@ class ReferenceNode(Node):
 
     def __init__(self, argv: Optional[List[str]] = None) -> None:
         super().__init__('reference')
-        values, sources = common.declare_table(self, parameters.REFERENCE, argv)
+        values, sources = ros_common.declare_table(self, parameters.REFERENCE, argv)
         try:
             self._plant = factory.make_plant(values['plant'])
             self._reference = factory.make_reference(values, self._plant)
@@ -100,43 +99,43 @@ class ReferenceNode(Node):
         self._fields = DERIVATIVE_FIELDS[:values['order'] + 1]
         # Kept serialized, one message per number of points: each publication writes the
         # stamp and the samples into the bytes.
-        self._messages: Dict[int, common.SerializedMessage] = {}
+        self._messages: Dict[int, ros_common.SerializedMessage] = {}
         self._publisher = self.create_publisher(JointTrajectory, 'reference',
-                                                common.PUBLISHER_QOS)
+                                                ros_common.PUBLISHER_QOS)
         self._start_ns: Optional[int] = None  # wall time: when t = 0
         self._effort_sub = None  # wall time, start_with_loop: until the first effort
-        self._period_ns = factory.period_ns(values['rate_hz'])
+        self._period_ns = timebase.period_ns(values['rate_hz'])
         # Whole periods, at least one: the next step's sample is always out.
         self._horizon_ns = self._period_ns * max(1, round(
-            values['look_ahead_s'] * common.NS_PER_S / self._period_ns))
+            values['look_ahead_s'] * timebase.NS_PER_S / self._period_ns))
         self._clock_ns: Optional[int] = None  # the latest /clock
         self._published_ns: Optional[int] = None  # the latest sample published ahead
         self._look_ahead = True
         self._beyond_logged = False
         if self.get_parameter('use_sim_time').value:
-            self.create_subscription(Clock, '/clock', self._on_clock, common.LATEST_QOS)
+            self.create_subscription(Clock, '/clock', self._on_clock, ros_common.LATEST_QOS)
         else:
             if values['start_with_loop']:
                 # Raw: only the arrival matters, the bytes are not read.
                 self._effort_sub = self.create_subscription(
-                    JointState, 'effort', self._on_effort, common.LATEST_QOS, raw=True)
+                    JointState, 'effort', self._on_effort, ros_common.LATEST_QOS, raw=True)
             self.create_timer(1.0 / values['rate_hz'], self._on_timer)
 
-    def _message(self, count: int) -> common.SerializedMessage:
+    def _message(self, count: int) -> ros_common.SerializedMessage:
         """Return the serialized message of ``count`` points, a period apart."""
         message = self._messages.get(count)
         if message is None:
             trajectory = JointTrajectory(joint_names=list(self._plant.output_names))
             arrays = []
             for k in range(count):
-                seconds, nanoseconds = divmod(k * self._period_ns, common.NS_PER_S)
+                seconds, nanoseconds = divmod(k * self._period_ns, timebase.NS_PER_S)
                 point = JointTrajectoryPoint(
                     time_from_start=Duration(sec=seconds, nanosec=nanoseconds))
                 for field in self._fields:
                     setattr(point, field, [0.0] * self._plant.n_outputs)
                     arrays.append((point, field))
                 trajectory.points.append(point)
-            message = common.SerializedMessage(trajectory, arrays, trajectory.header.stamp)
+            message = ros_common.SerializedMessage(trajectory, arrays, trajectory.header.stamp)
             self._messages[count] = message
         return message
 
@@ -146,7 +145,7 @@ class ReferenceNode(Node):
         views = message.views
         columns = len(self._fields)
         for k in range(count):
-            sample = self._reference.sample(factory.seconds(t_ns + k * self._period_ns))
+            sample = self._reference.sample(timebase.seconds(t_ns + k * self._period_ns))
             for j in range(columns):
                 views[k * columns + j][:] = sample[:, j]
         message.set_stamp(stamp_ns)
@@ -154,7 +153,7 @@ class ReferenceNode(Node):
 
     def _on_clock(self, msg: Clock) -> None:
         """Publish the samples up to the look-ahead not out yet; from this one's if unforeseen."""
-        t_ns = common.to_ns(msg.clock)
+        t_ns = ros_common.to_ns(msg.clock)
         previous = self._clock_ns
         published = self._published_ns
         self._clock_ns = t_ns
@@ -165,7 +164,7 @@ class ReferenceNode(Node):
                 '/clock stepped %.9f s, not a whole number of periods of rate_hz (%.9f s): '
                 "in lockstep rate_hz must be the simulator's; each sample is now published "
                 'on its own /clock only (one DDS hop more per step)' % (
-                    (t_ns - previous) / common.NS_PER_S, self._period_ns / common.NS_PER_S))
+                    (t_ns - previous) / timebase.NS_PER_S, self._period_ns / timebase.NS_PER_S))
         if not self._look_ahead:
             self._publish(t_ns, t_ns)
             return
@@ -179,8 +178,8 @@ class ReferenceNode(Node):
                     '/clock %.9f s came after the samples published ahead (to %.9f s): '
                     'the steps in between waited for the simulator to send them again; if '
                     'this recurs, look_ahead_s (%g s) is shorter than the /clock period of '
-                    'the simulator' % (t_ns / common.NS_PER_S, published / common.NS_PER_S,
-                                       self._horizon_ns / common.NS_PER_S))
+                    'the simulator' % (t_ns / timebase.NS_PER_S, published / timebase.NS_PER_S,
+                                       self._horizon_ns / timebase.NS_PER_S))
         last_ns = t_ns + self._horizon_ns
         self._publish(first_ns, first_ns, (last_ns - first_ns) // self._period_ns + 1)
         self._published_ns = last_ns
@@ -212,7 +211,7 @@ class ReferenceNode(Node):
 
 def main(args: Optional[List[str]] = None) -> int:
     """Run the reference node until SIGINT or SIGTERM; return the exit status."""
-    return common.run(lambda: ReferenceNode(args), 'reference', args)
+    return ros_common.run(lambda: ReferenceNode(args), 'reference', args)
 
 
 if __name__ == '__main__':

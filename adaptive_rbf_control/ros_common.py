@@ -34,6 +34,7 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from adaptive_rbf_control.config import check_parameter_files, ConfigError, read_sections
 from adaptive_rbf_control.parameters import ParameterSpec
+from adaptive_rbf_control.timebase import NS_PER_S
 from builtin_interfaces.msg import Time
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -51,7 +52,6 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 import yaml
 
-NS_PER_S = 1_000_000_000
 
 #: Publishers of the loop (state, effort, reference, internals): reliable and volatile, so
 #: ``ros2 topic echo`` and ``ros2 bag record`` subscribe with their defaults. A keep-last
