@@ -6,22 +6,7 @@ Every node declares its parameters from a table of :mod:`adaptive_rbf_control.pa
 read-only flag that the offline runner checks, and a bad value in a parameters file stops the
 node with one line naming the file, the key and what is allowed (:func:`run`).
 
-Notes
------
-Shutdown. The nodes install their own SIGINT/SIGTERM handlers instead of rclpy's, because
-rclpy's handler shuts the context down before any Python code runs, and a controller must still
-publish its final safe effort. A signal only sets a flag; the spin loop (``spin_once`` with a
-timeout, see :func:`make_executor`) sees it within :data:`SPIN_TIMEOUT_S`, then the node's
-``finish`` runs, the node is destroyed and the context shut down: exit status 0, no traceback.
-That is the Jazzy pattern of ros2/examples (``except (KeyboardInterrupt,
-ExternalShutdownException)``, ``destroy_node``, ``try_shutdown``) with the signal turned into
-a flag.
-
-Executor. rclpy's ``EventsExecutor`` runs the lockstep loop about three times faster than the
-``SingleThreadedExecutor`` here, but in the rclpy 7.1.6 wheels its ``spin()`` and
-``spin_until_future_complete()`` were seen to run no callbacks at all, so the nodes spin it with
-``spin_once(timeout_sec=...)`` only, which works.
-
+The design notes are in ``docs/DESIGN.md``.
 """
 
 import array

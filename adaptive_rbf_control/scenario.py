@@ -18,31 +18,7 @@ and the effort it published, ``effort_<input>``), through :mod:`adaptive_rbf_con
 This process does not subscribe ``effort``: every reader of it costs the controller's publish
 and the loop's step.
 
-Notes
------
-Lockstep (the default): every node runs with ``use_sim_time``, the simulator with
-``lockstep:=true`` and the controller with ``trigger:=state``, so the run is deterministic and
-goes as fast as the loop can; simulated time is read from the internals' stamps, and the run
-gives the numbers of :func:`adaptive_rbf_control.offline.run_offline`. The simulator is
-started last: it starts the loop, so every subscriber is in place for step 0.
-
-``--realtime``: wall time, the simulator with ``lockstep:=false`` (a wall timer integrating the
-latest effort) and the controller with ``trigger:=timer``; the duration is the controller's
-time (the sum of its measured dt). The reference is started last; its trajectory starts at
-the first effort (its ``start_with_loop``), when the plant starts too.
-
-``--record FILE`` starts the recorder node (``adaptive_rbf_control.nodes.recorder``) first and
-waits until it has subscribed to the loop's topics before any of them publishes. The recorder
-subscribes to a topic once the graph shows a publisher of it, so this process offers a silent
-publisher on each topic meanwhile; they never publish. The simulator then waits for two
-subscribers of ``state`` (``start_subscribers``), the controller and the recorder, before
-step 0, since discovery between each pair of processes takes its own time.
-
-SIGINT or SIGTERM ends the run early and stops the nodes as at its end (SIGINT to each, the
-loop's nodes before the recorder: the controller sends its final safe effort, the recording is
-closed); the summary of what was received is printed, and the exit status is 0 (no summary if
-no tick had come yet).
-
+The design notes are in ``docs/DESIGN.md``.
 """
 
 import argparse

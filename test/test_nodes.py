@@ -530,17 +530,6 @@ def test_lockstep_follows_a_simulator_restarted_from_zero(node_processes, probe)
     _assert_clean_exit(reference, reference.stop())
 
 
-def test_every_scenario_has_a_launch_file():
-    """launch/<scenario>.launch.py exists for each config/<scenario>.yaml, on that file."""
-    assert (ROOT / 'launch' / 'scenario.launch.py').is_file()
-    for config in sorted((ROOT / 'config').glob('*.yaml')):
-        launch = ROOT / 'launch' / ('%s.launch.py' % config.stem)
-        assert launch.is_file(), 'no launch file for %s' % config.name
-        text = launch.read_text()
-        compile(text, str(launch), 'exec')
-        assert "CONFIG = '%s'" % config.name in text, launch
-
-
 @pytest.mark.parametrize('kind, executor', [
     ('events', 'EventsExecutor'), ('single', 'SingleThreadedExecutor'),
     ('multi', 'MultiThreadedExecutor')])

@@ -11,50 +11,7 @@ velocities = y_d', accelerations = y_d'' and, for order 3, effort = y_d''' (Join
 has no jerk field); fields above ``order`` stay empty. In wall time a message is one point, at
 the stamp; in lockstep it is the samples of several steps.
 
-Notes
------
-With ``use_sim_time`` (lockstep) it publishes on every ``/clock`` message t_c, in one message,
-the samples of the steps up to t_c + ``look_ahead_s`` that it has not published yet (a step
-every period of ``rate_hz``, which must be the simulator's): header.stamp = the first sample's
-time, time_from_start = k periods for the k-th. The controller holds them by their instants
-until the state of the same stamp comes, and computes with the pair. So the reference is off
-the loop's critical path: a step costs the two DDS hops state -> controller -> effort, instead
-of three in series (/clock -> reference -> controller) when the reference answered each
-/clock with its own instant. And as the simulator publishes ``/clock`` every few steps only
-(its ``clock_rate_hz``), this node handles one /clock and sends one message every few steps,
-not every step. ``look_ahead_s`` must cover the simulator's /clock period: the samples of one
-/clock last until the next. With the default, twice that period, the samples of a step are
-out about a /clock period before it.
-
-A ``/clock`` it did not foresee (the first one, a simulator restarted from t = 0, or a pending
-step the simulator sends again for a subscriber that joined late: one not after the previous
-/clock, or beyond the samples published) gets the samples from its own instant on. One beyond
-the samples published, after the previous /clock, is a jump, or a simulator whose /clock
-period is longer than ``look_ahead_s``: the steps in between went without a reference, and the
-loop waited until the simulator sent its pending step again. That is logged, once. The
-subscription is reliable, so no simulated step goes without its reference.
-
-A ``/clock`` step that is not a whole number of periods means ``rate_hz`` is not the
-simulator's: that is logged as an error, once, and from then on each sample is published on its
-own ``/clock`` only, one hop slower per step. (With the simulator's period the shorter, the
-controller refuses the samples after those published ahead, and the loop resumes when its
-watchdog has tripped and the simulator sends that step again.)
-
-In wall time it publishes on a ``rate_hz`` timer, stamped with the node's clock. With
-``start_with_loop`` (the default) it publishes y_d(0) until it sees the first message on
-``effort``, and counts t from the moment that came: the loop has closed then (that effort was
-computed from y_d(0), and the simulator, which rests at its initial state until its first
-effort, starts integrating on it too), so the plant and the trajectory start together. Counting
-from the first subscriber instead, y_d would already have moved on by the time the controller
-has the simulator's state as well (discovery between those two can take a few hundred ms on a
-loaded machine), and the run would start with that error. The ``effort`` subscription is
-dropped once the trajectory has started. Nothing is published before someone subscribes
-``reference`` and an ``effort`` publisher is matched: a controller computing from a y_d(0)
-before this node hears its efforts would start the plant unseen (measured: the controller's
-first efforts missed, y_d held while the plant moved). With ``start_with_loop: false`` t
-counts from the moment the first subscriber was matched, for a reference that drives
-something else than this loop.
-
+The design notes are in ``docs/DESIGN.md``.
 """
 
 import sys
