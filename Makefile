@@ -23,7 +23,7 @@ ROS_ENV = AMENT_PREFIX_PATH="$(abspath install/adaptive_rbf_control):$$($(PY) -c
 SCENARIO ?= config/example1_f_g_unknown.yaml
 QUICK ?=
 
-.PHONY: all venv build demo test paper bench lint clean
+.PHONY: all venv build demo test paper bench bench-compare lint clean
 
 all: test
 
@@ -53,6 +53,13 @@ paper: venv
 
 bench: build
 	$(ROS_ENV) $(PY) -m benchmarks.run $(if $(QUICK),--quick,) --write BENCHMARKS.md
+
+# Before and after a change: BASE is another checkout, built (e.g. a git worktree of the
+# revision before), its sections run in turns with this one's; the section goes to BENCHMARKS.md.
+bench-compare: build
+	@test -n "$(BASE)" || { echo 'usage: make bench-compare BASE=<other checkout>'; exit 2; }
+	$(MAKE) -C $(BASE) build VENV=$(abspath $(VENV))
+	$(ROS_ENV) $(PY) -m benchmarks.compare $(BASE) $(if $(QUICK),--quick,) --write BENCHMARKS.md
 
 lint: venv
 	$(ROS_ENV) $(PY) -m pytest -q test/test_flake8.py test/test_pep257.py

@@ -30,7 +30,7 @@ import sys
 import tempfile
 from typing import Callable, Dict, List, Optional, Sequence
 
-from benchmarks import core
+from benchmarks import compare, core
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,12 +41,14 @@ LOOP_SCENARIO = ROOT / 'config' / 'example1_f_g_unknown.yaml'
 OFFLINE_THEOREM1_SCENARIO = ROOT / 'config' / 'example1_f_unknown.yaml'
 US = 1e6
 
-# Targets of issue #5.
+#: Retired targets of issue #5, reported as figures: only compiled code could meet them.
+RETIRED = 'target %s retired: only compiled code could meet it (the team decided against it)'
 CORE_RATIO_TARGET = 1.5          # Theorem 1 or 2 tick / floor
 CALLBACK_SHARE_TARGET = 5.0      # percent of a 1 kHz period inside the callback
+# Targets of issue #5.
 MISSED_PP_TARGET = 1.0           # missed ticks, percentage points above the floor
 JITTER_RATIO_TARGET = 1.5        # p99 jitter / floor's
-OFFLINE_TARGET = 50.0            # offline, multiple of real time at 1 kHz
+OFFLINE_TARGET = 50.0            # offline, multiple of real time at 1 kHz (retired)
 LOCKSTEP_TARGET = 2.0            # lockstep over DDS, multiple of real time at 1 kHz
 
 
@@ -129,10 +131,9 @@ def bench_core(settings: Settings, directory: Path) -> Section:
     for law, cost in results.items():
         target = ''
         if law in ('theorem1', 'theorem2'):
-            ok = cost.ratio <= CORE_RATIO_TARGET
-            target = '<= %.1fx: %s' % (CORE_RATIO_TARGET, _verdict(ok))
-            verdicts.append('core tick of %s within %.1fx of its floor: %s (%s)' % (
-                law, CORE_RATIO_TARGET, _verdict(ok), _x(cost.ratio)))
+            target = 'retired'
+            verdicts.append('core tick of %s: %s of its floor (%s)' % (
+                law, _x(cost.ratio), RETIRED % ('%.1fx' % CORE_RATIO_TARGET)))
         shape = '%d x %d' % (cost.networks, cost.neurons) if cost.networks else '-'
         rows.append((law, cost.scenario, shape, _us(cost.tick_p50), _us(cost.tick_p99),
                      _us(cost.floor_p50), _us(cost.floor_p99), _x(cost.ratio), target))
@@ -181,19 +182,17 @@ def bench_callback(settings: Settings, directory: Path) -> Section:
         bare_p50 = _median([run.beside['publish_p50'] for run in runs])
         publish_ratio = _median([run.publish_p50 / run.beside['publish_p50'] for run in runs])
         share = 100.0 * work_p50 / period
-        ok = share < CALLBACK_SHARE_TARGET
         rows.append((law, core.LAW_SCENARIOS[law], _us(p50),
                      _us(_median([run.compute_p99 for run in runs])),
                      _us(_median([run.compute_cpu_p50 for run in runs])), _us(publish_p50),
                      _us(bare_p50), _x(publish_ratio), _us(work_p50),
                      _us(_median([run.work_p99 for run in runs])), '%.1f %%' % share,
-                     '< %g %%: %s' % (CALLBACK_SHARE_TARGET, _verdict(ok))))
+                     'retired'))
         verdicts.append(
-            '%s inside the callback under %g %% of a 1 kHz period: %s for its work, state in to '
-            'effort ready (%.1f %%); %.1f %% with the publish, whose p50 (%s us) is %s the '
-            'bare publish beside it' % (law, CALLBACK_SHARE_TARGET, _verdict(ok), share,
-                                        100.0 * p50 / period, _us(publish_p50),
-                                        _x(publish_ratio)))
+            '%s inside the callback: its work, state in to effort ready, %.1f %% of a 1 kHz '
+            'period; %.1f %% with the publish, whose p50 (%s us) is %s the bare publish beside '
+            'it (%s)' % (law, share, 100.0 * p50 / period, _us(publish_p50), _x(publish_ratio),
+                         RETIRED % ('< %g %%' % CALLBACK_SHARE_TARGET)))
     text = ("The controller node's own timing (its `controller/internals`) in a wall-time loop "
             'at 1 kHz (simulator `lockstep:=false`, controller `trigger:=timer`, '
             'EventsExecutor), %d x %g s: `compute_time`, from the start of the tick callback '
@@ -311,9 +310,8 @@ def bench_lockstep(settings: Settings, directory: Path) -> Section:
         rows.append(('offline (run_offline), %s' % config.name, '', '%.0f' % steps,
                      _x(steps / real_time), '1.00x' if config == LOOP_SCENARIO else '', '',
                      ''))
-        offline_verdicts.append('offline %s >= %gx real time: %s (%s)' % (
-            config.name, OFFLINE_TARGET, _verdict(steps / real_time >= OFFLINE_TARGET),
-            _x(steps / real_time)))
+        offline_verdicts.append('offline %s: %s real time (%s)' % (
+            config.name, _x(steps / real_time), RETIRED % ('>= %gx' % OFFLINE_TARGET)))
     for executor in settings.lockstep_executors:
         summaries = [ros.run_lockstep(LOOP_SCENARIO, settings.lockstep_s, executor, directory)
                      for _ in range(settings.loop_repeats)]
@@ -430,7 +428,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     report = render(sections, command.strip(), machine_lines, started, elapsed)
     print(report, end='')
     if args.write is not None:
-        args.write.write_text(report)
+        kept = ''
+        if args.write.exists():
+            _, found, tail = args.write.read_text().partition('\n' + compare.TITLE + '\n')
+            kept = found.lstrip('\n') + tail.split('\n## ', 1)[0] if found else ''
+        args.write.write_text(report + ('\n' + kept.rstrip('\n') + '\n' if kept else ''))
     return 0
 
 

@@ -49,3 +49,39 @@ def test_report_has_the_expected_sections_and_columns(tmp_path, capsys):
 def test_unknown_section_is_refused(capsys):
     assert run.main(['--sections', 'nope']) == 2
     assert 'unknown sections nope' in capsys.readouterr().err
+
+
+def _core_report(p50: float) -> str:
+    """Return a report with the core section's table, every tick p50 at ``p50``."""
+    section = run.Section(
+        'Tick cost in the core', 'text', run.table(
+            ('law', 'scenario', 'tick p50', 'target'),
+            [('theorem1', 'a.yaml', '%.1f' % p50, ''), ('pid', 'b.yaml', '%.1f' % p50, '')]),
+        [])
+    return run.render([section], 'cmd', ['machine'], 'now', 1.0)
+
+
+@pytest.mark.parametrize('before, after, verdict', [
+    ([10.0, 10.0], [9.0], 'met'),
+    ([10.0, 10.4], [10.4], 'within noise'),
+    ([10.0, 10.0], [12.0], 'missed'),
+])
+def test_compare_reads_reports_and_judges_each_figure(before, after, verdict):
+    from benchmarks import compare
+    rows = compare.compare([compare.figures(_core_report(v), ['core']) for v in before],
+                           [compare.figures(_core_report(v), ['core']) for v in after])
+    assert [row[1] for row in rows] == ['pid', 'theorem1']
+    assert {row[-1] for row in rows} == {verdict}
+
+
+def test_compare_section_survives_a_new_report(tmp_path):
+    """``make bench`` rewrites BENCHMARKS.md and keeps the before-and-after section."""
+    from benchmarks import compare
+    section = compare.render([], 'abc', 'cmd', 2, 'now')
+    path = tmp_path / 'BENCHMARKS.md'
+    path.write_text(compare.replace_section(_core_report(1.0), section))
+    assert compare.replace_section(path.read_text(), section).count(compare.TITLE) == 1
+    run.main(['--sections', 'core', '--ticks', '20', '--repeats', '1', '--write', str(path)])
+    text = path.read_text()
+    assert text.count(compare.TITLE) == 1 and text.endswith(section)
+    assert 'Tick cost in the core' in text.split(compare.TITLE)[0]
