@@ -1,8 +1,7 @@
 """
 Baseline controllers for comparison with the adaptive laws: PID and LQR, plus linearisation.
 
-Both have the laws' interface: ``step(t, dt, state, reference) -> StepResult``,
-``internal_names``, ``reset()``, ``n_inputs``, ``n_outputs`` and ``order``.
+Both implement the laws' `Controller` protocol (:mod:`adaptive_rbf_control.laws.protocol`).
 """
 
 from dataclasses import dataclass
@@ -10,14 +9,13 @@ import math
 import operator
 from typing import Callable, Sequence
 
+from adaptive_rbf_control.choices import ANTI_WINDUP
 from adaptive_rbf_control.laws.common import (
-    as_reference, as_state, check_dt, choice, effort_limits, limit_arrays, NonFiniteInput,
-    positive_number, scalar_or_vector, StepResult)
+    as_reference, as_state, check_dt, choice, limit_arrays, NonFiniteInput, positive_number,
+    scalar_or_vector, StepResult)
+from adaptive_rbf_control.laws.protocol import Gains, GainedController
 import numpy as np
 import scipy.linalg
-
-#: Accepted values of ``PIDGains.anti_windup``.
-ANTI_WINDUP = ('back_calculation', 'clamping')
 
 
 def _indexed(base: str, count: int) -> tuple[str, ...]:
@@ -38,7 +36,7 @@ def _output_index(output_index: Sequence[int] | None, n_outputs: int) -> np.ndar
 
 
 @dataclass(frozen=True)
-class PIDGains:
+class PIDGains(Gains):
     """
     Gains of the PID baseline (validated on construction).
 
@@ -65,20 +63,17 @@ class PIDGains:
     anti_windup: str = 'back_calculation'
     tracking_time: float = 0.1
 
-    def __post_init__(self) -> None:
-        """Validate and normalise the fields (tuples and floats, so the gains stay frozen)."""
-        for name in ('kp', 'ki', 'kd'):
-            object.__setattr__(self, name, scalar_or_vector(name, getattr(self, name), 0.0,
-                                                            strict=False))
-        low, high = effort_limits(self.effort_min, self.effort_max)
-        object.__setattr__(self, 'effort_min', low)
-        object.__setattr__(self, 'effort_max', high)
+    def validated(self) -> dict:
+        """Return the fields checked: kp, ki, kd (>= 0), the limits, T_t (> 0)."""
+        fields = {name: scalar_or_vector(name, getattr(self, name), 0.0, strict=False)
+                  for name in ('kp', 'ki', 'kd')}
+        fields.update(self.limits())
         choice('anti_windup', self.anti_windup, ANTI_WINDUP)
-        object.__setattr__(self, 'tracking_time',
-                           positive_number('tracking_time', self.tracking_time))
+        fields['tracking_time'] = positive_number('tracking_time', self.tracking_time)
+        return fields
 
 
-class PIDController:
+class PIDController(GainedController):
     """
     PID with output limits and anti-windup, SISO or per axis (decoupled MIMO).
 
@@ -117,13 +112,13 @@ class PIDController:
 
     """
 
+    gains_type = PIDGains
     #: Order of the reference the PID needs (y_d and y_d').
     order = 1
 
     def __init__(self, gains: PIDGains, n_outputs: int | None = None,
                  output_index: Sequence[int] | None = None) -> None:
-        if not isinstance(gains, PIDGains):
-            raise ValueError(f'gains must be PIDGains (got {type(gains).__name__})')
+        self._checked(gains)
         if n_outputs is None:
             lengths = {len(v) for v in (gains.kp, gains.ki, gains.kd) if isinstance(v, tuple)}
             lengths.discard(1)
@@ -143,12 +138,9 @@ class PIDController:
         self._effort = np.empty(m)
         self.internal_names = (_indexed('e', m) + _indexed('e_dot', m)
                                + _indexed('integral', m) + _indexed('u_unsat', m))
-        self._install(gains)
+        self._adopt(gains)
 
-    def _install(self, gains: PIDGains) -> None:
-        # Build everything derived from the gains before assigning, so a failure changes nothing.
-        if not isinstance(gains, PIDGains):
-            raise ValueError(f'gains must be PIDGains (got {type(gains).__name__})')
+    def _install(self, gains: PIDGains, swapping: bool) -> None:
         m = self._m
         arrays = []
         for name in ('kp', 'ki', 'kd'):
@@ -162,15 +154,6 @@ class PIDController:
         self._gains = gains
         self._kp, self._ki, self._kd = (tuple(a.tolist()) for a in arrays)
         self._low, self._high = tuple(low.tolist()), tuple(high.tolist())
-
-    @property
-    def gains(self) -> PIDGains:
-        """Return the gains in use."""
-        return self._gains
-
-    def set_gains(self, new_gains: PIDGains) -> None:
-        """Validate ``new_gains`` and swap them in (the integral term is kept)."""
-        self._install(new_gains)
 
     def reset(self) -> None:
         """Zero the integral term."""
@@ -387,7 +370,35 @@ def lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray,
     return LQRDesign(gain, riccati, eigenvalues, dt, a, b)
 
 
-class LQRController:
+@dataclass(frozen=True)
+class LQRGains(Gains):
+    """
+    Gains of the LQR baseline (validated on construction).
+
+    Parameters
+    ----------
+    gain : array_like, shape (m, n_states)
+        State feedback K (see `lqr_gain`); kept as a tuple of rows.
+    effort_min, effort_max : float or sequence of float
+        Effort limits, effort_min < effort_max; +-inf allowed.
+
+    """
+
+    gain: Sequence[Sequence[float]]
+    effort_min: float | Sequence[float] = -math.inf
+    effort_max: float | Sequence[float] = math.inf
+
+    def validated(self) -> dict:
+        """Return the fields checked: K finite and 2-D, and the limits."""
+        gain = np.array(self.gain, dtype=float)
+        if gain.ndim == 1:
+            gain = gain[np.newaxis, :]
+        if gain.ndim != 2 or not np.isfinite(gain).all():
+            raise ValueError(f'gain must be a finite (m, n_states) array (got {gain.shape})')
+        return {'gain': tuple(map(tuple, gain.tolist())), **self.limits()}
+
+
+class LQRController(GainedController):
     """
     LQR tracking baseline u = u_eq - K (x - x_ref) about an equilibrium.
 
@@ -421,17 +432,15 @@ class LQRController:
 
     """
 
+    gains_type = LQRGains
+
     def __init__(self, gain: np.ndarray, x_eq: np.ndarray, u_eq: np.ndarray,
                  n_outputs: int = 1, reference_map: Sequence | None = None,
                  effort_min: float | Sequence[float] = -math.inf,
                  effort_max: float | Sequence[float] = math.inf,
                  output_index: Sequence[int] | None = None) -> None:
-        gain = np.array(gain, dtype=float)
-        if gain.ndim == 1:
-            gain = gain[np.newaxis, :]
-        if gain.ndim != 2 or not np.isfinite(gain).all():
-            raise ValueError(f'gain must be a finite (m, n_states) array (got {gain.shape})')
-        m, n_states = gain.shape
+        gains = LQRGains(gain, effort_min, effort_max)
+        m, n_states = self._shape = len(gains.gain), len(gains.gain[0])
         self._x_eq = np.array(x_eq, dtype=float).reshape(-1)
         self._u_eq = np.array(u_eq, dtype=float).reshape(-1)
         if self._x_eq.shape != (n_states,) or not np.isfinite(self._x_eq).all():
@@ -451,9 +460,6 @@ class LQRController:
         elif output_index is not None:
             raise ValueError('give reference_map or output_index, not both')
         self._map = self._check_map(reference_map, n_states)
-        low, high = effort_limits(effort_min, effort_max)
-        self._low, self._high = limit_arrays(low, high, m)
-        self._gain = gain
         self.design_result: LQRDesign | None = None
         # (state j, output i, derivative k) with x_ref_j = y_d_i^(k).
         self._mapping = [(j, entry[0], entry[1]) for j, entry in enumerate(self._map)
@@ -462,10 +468,18 @@ class LQRController:
         self._order = max((k for _, _, k in self._mapping), default=0)
         self._x_eq_list = self._x_eq.tolist()
         self._u_eq_list = self._u_eq.tolist()
-        self._gain_rows = gain.tolist()
-        self._low_list, self._high_list = self._low.tolist(), self._high.tolist()
         self._effort = np.empty(m)
         self.internal_names = _indexed('e', n_outputs) + _indexed('u_unsat', m)
+        self._adopt(gains)
+
+    def _install(self, gains: LQRGains, swapping: bool) -> None:
+        shape = (len(gains.gain), len(gains.gain[0]))
+        if shape != self._shape:
+            raise ValueError(f'gain has shape {shape} but this controller has '
+                             f'{self._shape} (inputs, states); build a new controller')
+        low, high = limit_arrays(gains.effort_min, gains.effort_max, shape[0])
+        self._gains, self._gain_rows = gains, [list(row) for row in gains.gain]
+        self._low_list, self._high_list = low.tolist(), high.tolist()
 
     def _check_map(self, reference_map: Sequence, n_states: int) -> list:
         entries = list(reference_map)
@@ -512,7 +526,7 @@ class LQRController:
     @property
     def gain(self) -> np.ndarray:
         """K (a copy)."""
-        return self._gain.copy()
+        return np.array(self._gains.gain)
 
     @property
     def n_outputs(self) -> int:
@@ -522,7 +536,7 @@ class LQRController:
     @property
     def n_inputs(self) -> int:
         """Return the number of effort entries m."""
-        return self._gain.shape[0]
+        return self._shape[0]
 
     @property
     def order(self) -> int:

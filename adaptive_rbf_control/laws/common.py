@@ -11,14 +11,11 @@ import math
 import operator
 from typing import Sequence
 
+from adaptive_rbf_control.choices import SLIDING_SWITCHES
 from adaptive_rbf_control.filtered_error import FilteredError
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
-#: Accepted values of the gains field ``robust_modification``.
-ROBUST_MODIFICATIONS = ('none', 'sigma', 'e_modification')
-#: Accepted values of the gains field ``sliding_switch`` (Theorem 2).
-SLIDING_SWITCHES = ('sign', 'saturation', 'tanh')
 # Arrays up to this size are checked entry by entry (quicker than a numpy reduction).
 _FEW = 8
 _FLOAT = np.dtype(float)
@@ -206,12 +203,6 @@ def choice(name: str, value: object, allowed: Sequence[str]) -> str:
     return value
 
 
-def validate_robust(robust_modification: object, sigma: object) -> tuple[str, float]:
-    """Validate the robust modification fields shared by all the laws' gains."""
-    kind = choice('robust_modification', robust_modification, ROBUST_MODIFICATIONS)
-    return kind, finite_number('sigma', sigma, 0.0)
-
-
 def validate_switch(sliding_switch: object, boundary_layer: object) -> tuple[str, float]:
     """Validate the sliding switch and its boundary layer (> 0 unless the switch is 'sign')."""
     kind = choice('sliding_switch', sliding_switch, SLIDING_SWITCHES)
@@ -389,6 +380,11 @@ class NetworkWeights:
         self._pending: float | list | None = None
         self._proposed = self._squared
         self._phi_squared = 0.0
+
+    @property
+    def size(self) -> int:
+        """Return the number of neurons N."""
+        return self._network.n_neurons
 
     def set_gain(self, gain: np.ndarray) -> None:
         """Use the adaptation gain F: its diagonal, shape (N,), entries > 0."""

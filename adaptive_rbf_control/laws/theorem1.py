@@ -5,17 +5,16 @@ import math
 import operator
 from typing import Callable, Sequence
 
-from adaptive_rbf_control.filtered_error import check_hurwitz
 from adaptive_rbf_control.laws.common import (
-    check_dt, checked_weights, diagonal, effort_limits, error_names, leakage, NetworkWeights,
-    NonFiniteInput, positive_number, scalar_or_vector, SisoTerms, StepResult, tracking_errors,
-    validate_robust)
+    check_dt, checked_weights, error_names, leakage, NetworkWeights, NonFiniteInput,
+    scalar_or_vector, SisoTerms, StepResult, tracking_errors)
+from adaptive_rbf_control.laws.protocol import GainedController, install_adaptation, SisoGains
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
 
 @dataclass(frozen=True)
-class Theorem1Gains:
+class Theorem1Gains(SisoGains):
     """
     Gains of the Theorem 1 controller (validated on construction).
 
@@ -53,26 +52,14 @@ class Theorem1Gains:
     robust_modification: str = 'none'
     sigma: float = 0.0
 
-    def __post_init__(self) -> None:
-        """Validate and normalise the fields (tuples and floats, so the gains stay frozen)."""
-        check_hurwitz(self.lambdas)
-        object.__setattr__(self, 'kv', positive_number('kv', self.kv))
-        object.__setattr__(self, 'lambdas', tuple(float(v) for v in self.lambdas))
-        object.__setattr__(self, 'adaptation_gain',
-                           scalar_or_vector('adaptation_gain', self.adaptation_gain))
-        low, high = effort_limits(self.effort_min, self.effort_max)
-        object.__setattr__(self, 'effort_min', low)
-        object.__setattr__(self, 'effort_max', high)
-        _, sigma = validate_robust(self.robust_modification, self.sigma)
-        object.__setattr__(self, 'sigma', sigma)
-
-    @property
-    def order(self) -> int:
-        """Relative degree n = len(lambdas) + 1."""
-        return len(self.lambdas) + 1
+    def validated(self) -> dict:
+        """Return the fields checked: kv, lambdas, F, the limits and the leakage."""
+        return {**self.filtered_error(),
+                'adaptation_gain': scalar_or_vector('adaptation_gain', self.adaptation_gain),
+                **self.limits(), **self.robust()}
 
 
-class Theorem1Controller:
+class Theorem1Controller(GainedController):
     """
     Direct adaptive controller of Theorem 1 (f unknown, g known), any relative degree n >= 2.
 
@@ -102,6 +89,7 @@ class Theorem1Controller:
 
     """
 
+    gains_type = Theorem1Gains
     #: Effort entries (one input) and reference rows (one output).
     n_inputs = 1
     n_outputs = 1
@@ -109,8 +97,7 @@ class Theorem1Controller:
     def __init__(self, gains: Theorem1Gains, network: RBFNetwork,
                  input_gain: Callable[[np.ndarray], float],
                  initial_weights: np.ndarray | None = None) -> None:
-        if not isinstance(gains, Theorem1Gains):
-            raise ValueError(f'gains must be Theorem1Gains (got {type(gains).__name__})')
+        self._checked(gains)
         if not callable(input_gain):
             raise ValueError('input_gain must be a callable g(x) -> float')
         self._order = gains.order
@@ -124,38 +111,13 @@ class Theorem1Controller:
         self._effort = np.empty(1)
         self.internal_names = error_names(self._order) + (
             'r', 'u1', 'u2', 'f_hat', 'g_hat', 'weight_norm_f', 'weight_norm_g')
-        self._install(gains)
+        self._adaptive = (self._weights,)
+        self._adopt(gains)
 
-    def _install(self, gains: Theorem1Gains) -> None:
-        # Build everything derived from the gains before assigning, so a failure changes nothing.
+    def _install(self, gains: Theorem1Gains, swapping: bool) -> None:
         terms = SisoTerms.of(gains, self._order)
-        gain = diagonal('adaptation_gain', gains.adaptation_gain, self._network.n_neurons)
-        self._weights.set_gain(gain)
+        install_adaptation(gains, {'adaptation_gain': self._weights})
         self._gains, self._terms = gains, terms
-
-    @property
-    def gains(self) -> Theorem1Gains:
-        """Return the gains in use."""
-        return self._gains
-
-    def set_gains(self, new_gains: Theorem1Gains) -> None:
-        """
-        Validate ``new_gains`` and swap them in (the weights are kept).
-
-        Raises
-        ------
-        ValueError
-            If they are not Theorem1Gains, change the order n, or give an adaptation gain
-            whose length differs from the number of neurons; the old gains stay in place.
-
-        """
-        if not isinstance(new_gains, Theorem1Gains):
-            raise ValueError(f'gains must be Theorem1Gains (got {type(new_gains).__name__})')
-        self._install(new_gains)
-
-    def reset(self) -> None:
-        """Restore the initial weights."""
-        self._weights.reset()
 
     @property
     def weights(self) -> np.ndarray:

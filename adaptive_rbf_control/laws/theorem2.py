@@ -5,22 +5,21 @@ import math
 import operator
 from typing import Sequence
 
-from adaptive_rbf_control.filtered_error import check_hurwitz
+from adaptive_rbf_control.choices import PROJECTIONS
 from adaptive_rbf_control.laws.common import (
-    check_dt, checked_weights, choice, diagonal, effort_limits, error_names, leakage,
-    NetworkWeights, NonFiniteInput, positive_number, scalar_or_vector, SisoTerms,
-    sliding_switch, StepResult, tracking_errors, validate_robust, validate_switch)
+    check_dt, checked_weights, choice, error_names, leakage, NetworkWeights, NonFiniteInput,
+    positive_number, scalar_or_vector, SisoTerms, sliding_switch, StepResult, tracking_errors,
+    validate_switch)
+from adaptive_rbf_control.laws.protocol import GainedController, install_adaptation, SisoGains
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
-#: Accepted values of ``Theorem2Gains.projection``.
-PROJECTIONS = ('discrete_safe', 'paper')
 # The reduction itself: ndarray.min() goes through a Python wrapper first.
 _smallest = np.minimum.reduce
 
 
 @dataclass(frozen=True)
-class Theorem2Gains:
+class Theorem2Gains(SisoGains):
     """
     Gains of the Theorem 2 controller (validated on construction).
 
@@ -74,30 +73,18 @@ class Theorem2Gains:
     robust_modification: str = 'none'
     sigma: float = 0.0
 
-    def __post_init__(self) -> None:
-        """Validate and normalise the fields (tuples and floats, so the gains stay frozen)."""
-        check_hurwitz(self.lambdas)
-        object.__setattr__(self, 'kv', positive_number('kv', self.kv))
-        object.__setattr__(self, 'lambdas', tuple(float(v) for v in self.lambdas))
+    def validated(self) -> dict:
+        """Return the fields checked: kv, lambdas, F, G, g_l, the switch, the limits, ..."""
+        fields = self.filtered_error()
         for name in ('adaptation_gain_f', 'adaptation_gain_g'):
-            object.__setattr__(self, name, scalar_or_vector(name, getattr(self, name)))
-        object.__setattr__(self, 'g_lower', positive_number('g_lower', self.g_lower))
-        _, boundary_layer = validate_switch(self.sliding_switch, self.boundary_layer)
-        object.__setattr__(self, 'boundary_layer', boundary_layer)
+            fields[name] = scalar_or_vector(name, getattr(self, name))
+        fields['g_lower'] = positive_number('g_lower', self.g_lower)
+        _, fields['boundary_layer'] = validate_switch(self.sliding_switch, self.boundary_layer)
         choice('projection', self.projection, PROJECTIONS)
-        low, high = effort_limits(self.effort_min, self.effort_max)
-        object.__setattr__(self, 'effort_min', low)
-        object.__setattr__(self, 'effort_max', high)
-        _, sigma = validate_robust(self.robust_modification, self.sigma)
-        object.__setattr__(self, 'sigma', sigma)
-
-    @property
-    def order(self) -> int:
-        """Relative degree n = len(lambdas) + 1."""
-        return len(self.lambdas) + 1
+        return {**fields, **self.limits(), **self.robust()}
 
 
-class Theorem2Controller:
+class Theorem2Controller(GainedController):
     """
     Direct adaptive controller of Theorem 2 (f and g unknown), any relative degree n >= 2.
 
@@ -159,6 +146,7 @@ class Theorem2Controller:
 
     """
 
+    gains_type = Theorem2Gains
     #: Effort entries (one input) and reference rows (one output).
     n_inputs = 1
     n_outputs = 1
@@ -167,8 +155,7 @@ class Theorem2Controller:
                  initial_weights_f: np.ndarray | None = None,
                  initial_weights_g: np.ndarray | None = None,
                  initial_input_gain: float | None = None) -> None:
-        if not isinstance(gains, Theorem2Gains):
-            raise ValueError(f'gains must be Theorem2Gains (got {type(gains).__name__})')
+        self._checked(gains)
         self._order = gains.order
         for name, network in (('network_f', network_f), ('network_g', network_g)):
             if network.n_inputs != self._order:
@@ -200,43 +187,14 @@ class Theorem2Controller:
         self.internal_names = error_names(self._order) + (
             'r', 'u1', 'u2', 'f_hat', 'g_hat', 'weight_norm_f', 'weight_norm_g',
             'projection_active')
-        self._install(gains)
+        self._adaptive = (self._weights_f, self._weights_g)
+        self._adopt(gains)
 
-    def _install(self, gains: Theorem2Gains) -> None:
-        # Build everything derived from the gains before assigning, so a failure changes nothing.
+    def _install(self, gains: Theorem2Gains, swapping: bool) -> None:
         terms = SisoTerms.of(gains, self._order)
-        gain_f = diagonal('adaptation_gain_f', gains.adaptation_gain_f,
-                          self._network_f.n_neurons)
-        gain_g = diagonal('adaptation_gain_g', gains.adaptation_gain_g,
-                          self._network_g.n_neurons)
-        self._weights_f.set_gain(gain_f)
-        self._weights_g.set_gain(gain_g)
+        install_adaptation(gains, {'adaptation_gain_f': self._weights_f,
+                                   'adaptation_gain_g': self._weights_g})
         self._gains, self._terms = gains, terms
-
-    @property
-    def gains(self) -> Theorem2Gains:
-        """Return the gains in use."""
-        return self._gains
-
-    def set_gains(self, new_gains: Theorem2Gains) -> None:
-        """
-        Validate ``new_gains`` and swap them in (the weights are kept).
-
-        Raises
-        ------
-        ValueError
-            If they are not Theorem2Gains, change the order n, or give adaptation gains whose
-            lengths differ from the networks' neuron counts; the old gains stay in place.
-
-        """
-        if not isinstance(new_gains, Theorem2Gains):
-            raise ValueError(f'gains must be Theorem2Gains (got {type(new_gains).__name__})')
-        self._install(new_gains)
-
-    def reset(self) -> None:
-        """Restore the initial weights W(0) and P(0)."""
-        self._weights_f.reset()
-        self._weights_g.reset()
 
     @property
     def weights(self) -> tuple[np.ndarray, np.ndarray]:

@@ -7,14 +7,14 @@ from typing import Callable, Sequence
 from adaptive_rbf_control.filtered_error import MimoFilteredError
 from adaptive_rbf_control.laws.common import (
     all_finite, as_reference, as_state, check_dt, checked_weights, clip_effort, diagonal,
-    effort_limits, leakage, limit_arrays, NetworkWeights, NonFiniteInput, norm,
-    scalar_or_vector, StepResult, validate_robust)
+    leakage, limit_arrays, NetworkWeights, NonFiniteInput, norm, scalar_or_vector, StepResult)
+from adaptive_rbf_control.laws.protocol import Gains, GainedController, install_adaptation
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
 
 @dataclass(frozen=True)
-class Theorem3Gains:
+class Theorem3Gains(Gains):
     """
     Gains of the Theorem 3 controller (validated on construction).
 
@@ -50,22 +50,18 @@ class Theorem3Gains:
     robust_modification: str = 'none'
     sigma: float = 0.0
 
-    def __post_init__(self) -> None:
-        """Validate and normalise the fields (tuples and floats, so the gains stay frozen)."""
-        for name in ('kv', 'lambdas', 'adaptation_gain'):
-            object.__setattr__(self, name, scalar_or_vector(name, getattr(self, name)))
-        kv_size, lambda_size = (np.size(self.kv), np.size(self.lambdas))
+    def validated(self) -> dict:
+        """Return the fields checked: kv, lambdas, F (same lengths), the limits, the leakage."""
+        fields = {name: scalar_or_vector(name, getattr(self, name))
+                  for name in ('kv', 'lambdas', 'adaptation_gain')}
+        kv_size, lambda_size = (np.size(fields['kv']), np.size(fields['lambdas']))
         if kv_size > 1 and lambda_size > 1 and kv_size != lambda_size:
             raise ValueError(f'kv and lambdas must have the same length n (got {kv_size} and '
                              f'{lambda_size})')
-        low, high = effort_limits(self.effort_min, self.effort_max)
-        object.__setattr__(self, 'effort_min', low)
-        object.__setattr__(self, 'effort_max', high)
-        _, sigma = validate_robust(self.robust_modification, self.sigma)
-        object.__setattr__(self, 'sigma', sigma)
+        return {**fields, **self.limits(), **self.robust()}
 
 
-class Theorem3Controller:
+class Theorem3Controller(GainedController):
     """
     Direct adaptive controller of Theorem 3 for the MIMO plant (30) with g known.
 
@@ -97,12 +93,13 @@ class Theorem3Controller:
 
     """
 
+    gains_type = Theorem3Gains
+
     def __init__(self, gains: Theorem3Gains, network: RBFNetwork,
                  input_gain: Callable[[np.ndarray], np.ndarray],
                  initial_weights: np.ndarray | None = None,
                  n_inputs: int | None = None) -> None:
-        if not isinstance(gains, Theorem3Gains):
-            raise ValueError(f'gains must be Theorem3Gains (got {type(gains).__name__})')
+        self._checked(gains)
         if not callable(input_gain):
             raise ValueError('input_gain must be a callable g(z) -> array (n, m)')
         if network.n_inputs % 2:
@@ -125,10 +122,10 @@ class Theorem3Controller:
                                + tuple(f'r_{i}' for i in range(1, n + 1))
                                + tuple(f'f_hat_{i}' for i in range(1, n + 1))
                                + ('weight_norm_f',))
-        self._install(gains)
+        self._adaptive = (self._weights,)
+        self._adopt(gains)
 
-    def _install(self, gains: Theorem3Gains, swapping: bool = False) -> None:
-        # Build everything derived from the gains before assigning, so a failure changes nothing.
+    def _install(self, gains: Theorem3Gains, swapping: bool) -> None:
         n = self._n
         for name in ('kv', 'lambdas'):
             value = getattr(gains, name)
@@ -140,35 +137,10 @@ class Theorem3Controller:
                                  f'n = {n} outputs; {reason}')
         kv = diagonal('kv', gains.kv, n)
         error = MimoFilteredError(diagonal('lambdas', gains.lambdas, n))
-        gain = diagonal('adaptation_gain', gains.adaptation_gain, self._network.n_neurons)
         low, high = limit_arrays(gains.effort_min, gains.effort_max, self._m)
+        install_adaptation(gains, {'adaptation_gain': self._weights})
         self._gains, self._kv, self._error, self._low, self._high = (
             gains, kv, error, low, high)
-        self._weights.set_gain(gain)
-
-    @property
-    def gains(self) -> Theorem3Gains:
-        """Return the gains in use."""
-        return self._gains
-
-    def set_gains(self, new_gains: Theorem3Gains) -> None:
-        """
-        Validate ``new_gains`` and swap them in (the weights are kept).
-
-        Raises
-        ------
-        ValueError
-            If they are not Theorem3Gains, or their lengths do not fit the controller's n
-            outputs, N neurons or m inputs; the old gains stay in place.
-
-        """
-        if not isinstance(new_gains, Theorem3Gains):
-            raise ValueError(f'gains must be Theorem3Gains (got {type(new_gains).__name__})')
-        self._install(new_gains, swapping=True)
-
-    def reset(self) -> None:
-        """Restore the initial weights."""
-        self._weights.reset()
 
     @property
     def weights(self) -> np.ndarray:
