@@ -1,30 +1,132 @@
 """
-Build the core objects of a loop from validated parameter dicts.
+Build a loop's controller and reference from validated parameter dicts: the registry of laws.
 
-The ROS nodes and the offline runner both call these functions on the same flat parameter
-dicts (:mod:`adaptive_rbf_control.parameters`), so the controller object that runs offline, in
-the tests and inside the ``controller`` node is the same, built the same way.
+The controller node and the offline runner both call these functions on the same flat
+parameter dicts (:mod:`adaptive_rbf_control.parameters`), so the controller that runs offline,
+in the tests and inside the ``controller`` node is the same object, built the same way::
+
+    controller = make_controller(values, plant)     # values['law'] picks the REGISTRY entry
+    gains = controller_gains(values, plant)         # what set_gains takes (live retuning)
+
+A law is added with :func:`register` (a `Law`: how its gains and its controller are built from
+the parameters, what it takes as state); its parameters are those of the table whose
+``laws`` name it (:func:`adaptive_rbf_control.parameters.law_table`). The plant and its
+simulator are built by :mod:`plant_sims` (``make_plant``, ``make_simulator``).
 """
 
-import math
-from typing import Callable, Sequence, Tuple
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple
 
+from adaptive_rbf_control import parameters
 from adaptive_rbf_control.baselines import linearise, LQRController, PIDController, PIDGains
-from adaptive_rbf_control.laws import (Theorem1Controller, Theorem1Gains, Theorem2Controller,
-                                       Theorem2Gains, Theorem3Controller, Theorem3Gains)
+from adaptive_rbf_control.laws import (Controller, Theorem1Controller, Theorem1Gains,
+                                       Theorem2Controller, Theorem2Gains, Theorem3Controller,
+                                       Theorem3Gains)
 from adaptive_rbf_control.rbf import RBFNetwork
 from adaptive_rbf_control.references import (ConstantReference, SineReference,
                                              SmoothStepReference)
-from adaptive_rbf_control.timebase import period_ns
 import numpy as np
-from plant_sims import make_plant
 from plant_sims.base import PlantModel
-from plant_sims.disturbances import parse_disturbances
-from plant_sims.integrator import Simulator
 from scipy import optimize
 
-__all__ = ['controller_gains', 'controller_input', 'make_controller', 'make_plant',
-           'make_reference', 'make_simulator', 'operating_point']
+__all__ = ['controller_gains', 'controller_input', 'Law', 'make_controller', 'make_reference',
+           'operating_point', 'register', 'REGISTRY']
+
+
+@dataclass(frozen=True)
+class Law:
+    """
+    One entry of the registry: how a law's gains and controller are built from parameters.
+
+    Attributes
+    ----------
+    name : str
+        The value of the ``law`` parameter.
+    gains : callable
+        ``gains(values, plant)``: the gains object `set_gains` takes, from validated values
+        (raise ValueError with the reason).
+    build : callable
+        ``build(values, plant)``: the controller (a `Controller`).
+    model_state : bool
+        True: the law takes the paper's controller coordinates (``plant.controller_state``:
+        x of (1), z of (30)); False: the physical state.
+    outputs : str
+        The plants it fits: ``siso``, ``mimo`` or ``any``.
+    tunable : bool
+        Whether its gains may change while it runs (False: designed once, at start).
+
+    """
+
+    name: str
+    gains: Callable[[dict, PlantModel], Any]
+    build: Callable[[dict, PlantModel], Controller]
+    model_state: bool
+    outputs: str = 'any'
+    tunable: bool = True
+
+    @property
+    def parameters(self) -> Tuple[str, ...]:
+        """Return the names of the law's parameters (the common ones included)."""
+        return tuple(spec.name for spec in parameters.law_table(self.name))
+
+    def fits(self, plant: PlantModel) -> bool:
+        """Tell whether the law can control ``plant`` (SISO or MIMO)."""
+        return self.outputs == 'any' or (self.outputs == 'mimo') == (plant.n_outputs > 1)
+
+
+_REGISTRY: Dict[str, Law] = {}
+#: The laws by name, in the order of :data:`adaptive_rbf_control.choices.LAWS`.
+REGISTRY: Mapping[str, Law] = MappingProxyType(_REGISTRY)
+
+
+def register(law: Law) -> Law:
+    """Add ``law`` to the registry (its name must be one of ``parameters.LAWS``)."""
+    if law.name not in parameters.LAWS:
+        raise ValueError('law %r is not in choices.LAWS (%s): add its name there and its '
+                         'parameters to parameters.CONTROLLER' % (
+                             law.name, ', '.join(parameters.LAWS)))
+    _REGISTRY[law.name] = law
+    return law
+
+
+def law_of(params: dict, plant: Optional[PlantModel] = None) -> Law:
+    """Return the registry entry of ``params['law']``, checked against ``plant``."""
+    law = _REGISTRY.get(params['law'])
+    if law is None:
+        raise ValueError('law must be one of %s (got %r)' % (', '.join(_REGISTRY),
+                                                              params['law']))
+    if plant is not None and not law.fits(plant):
+        fitting = [name for name, entry in _REGISTRY.items() if entry.fits(plant)]
+        raise ValueError('law %s does not fit plant %s (%d outputs): use %s or %s' % (
+            law.name, plant.name, plant.n_outputs, ', '.join(fitting[:-1]), fitting[-1]))
+    return law
+
+
+def controller_gains(params: dict, plant: PlantModel):
+    """
+    Return the gains object of ``params['law']`` built from ``params``.
+
+    This is the one place a set of parameter values becomes gains: the node's on-set callback
+    calls it on the candidate set, and a ValueError (with the reason) rejects the whole set.
+    """
+    return law_of(params, plant).gains(params, plant)
+
+
+def controller_input(params: dict, plant: PlantModel) -> Callable[[np.ndarray], np.ndarray]:
+    """
+    Return the map from the plant's physical state to what the law takes.
+
+    The adaptive laws take the paper's controller coordinates (x of (1), z of (30)); the LQR,
+    designed on the physical model's linearisation as in Example 2, and the PID take the
+    physical state, whose first entries are the outputs and their rates for these plants.
+    """
+    return plant.controller_state if law_of(params).model_state else np.asarray
+
+
+def make_controller(params: dict, plant: PlantModel) -> Controller:
+    """Return the controller object of ``params['law']`` for ``plant``."""
+    return law_of(params, plant).build(params, plant)
 
 
 def _per(values: Sequence[float], count: int, name: str) -> np.ndarray:
@@ -43,10 +145,6 @@ def _effort_limits(params: dict, plant: PlantModel) -> Tuple[np.ndarray, np.ndar
     return low, high
 
 
-def _is_mimo(plant: PlantModel) -> bool:
-    return plant.n_outputs > 1
-
-
 def _network_inputs(plant: PlantModel) -> int:
     """Return the number of controller coordinates the networks see (x, or z = (z1, z2))."""
     return plant.relative_degree * plant.n_outputs
@@ -60,87 +158,6 @@ def _network(params: dict, plant: PlantModel, of_g: bool = False) -> RBFNetwork:
         _per(params['rbf.centre_high'], inputs, 'rbf.centre_high'),
         _per(params['rbf.width'], inputs, 'rbf.width'), seed=params['rbf.seed'] + int(of_g),
         normalised=params['rbf.normalised_g' if of_g else 'rbf.normalised'])
-
-
-def controller_gains(params: dict, plant: PlantModel):
-    """
-    Return the gains object of ``params['law']`` built from ``params``.
-
-    This is the one place a set of parameter values becomes gains: the node's on-set callback
-    calls it on the candidate set, and a ValueError (with the reason) rejects the whole set.
-    """
-    law = params['law']
-    low, high = _effort_limits(params, plant)
-    if law in ('theorem1', 'theorem2', 'theorem3') and (law == 'theorem3') != _is_mimo(plant):
-        raise ValueError('law %s does not fit plant %s (%d outputs): use %s' % (
-            law, plant.name, plant.n_outputs,
-            'theorem3, pid or lqr' if _is_mimo(plant) else 'theorem1, theorem2, pid or lqr'))
-    lambdas = params['lambda']
-    if law in ('theorem1', 'theorem2') and len(lambdas) != plant.relative_degree - 1:
-        raise ValueError('lambda must have %d value%s (lambda_1..lambda_%d of (2): plant %s has '
-                         'relative degree %d) (got %d)' % (
-                             plant.relative_degree - 1, '' if plant.relative_degree == 2 else 's',
-                             plant.relative_degree - 1, plant.name, plant.relative_degree,
-                             len(lambdas)))
-    common = {'kv': params['kv'], 'lambdas': tuple(params['lambda']), 'effort_min': low,
-              'effort_max': high, 'robust_modification': params['robust_modification'],
-              'sigma': params['sigma']}
-    if law == 'theorem1':
-        return Theorem1Gains(adaptation_gain=params['F'], **common)
-    if law == 'theorem2':
-        return Theorem2Gains(adaptation_gain_f=params['F'], adaptation_gain_g=params['G'],
-                             g_lower=params['g_l'], sliding_switch=params['sliding_switch'],
-                             boundary_layer=params['boundary_layer'],
-                             projection=params['projection'], **common)
-    if law == 'theorem3':
-        return Theorem3Gains(adaptation_gain=params['F'], **common)
-    if law == 'pid':
-        n = plant.n_outputs
-        return PIDGains(kp=_per(params['kp'], n, 'kp'), ki=_per(params['ki'], n, 'ki'),
-                        kd=_per(params['kd'], n, 'kd'), effort_min=low, effort_max=high,
-                        anti_windup=params['anti_windup'])
-    if law == 'lqr':
-        return None  # The LQR's gain is designed once, from read-only weights.
-    raise ValueError('law must be one of theorem1, theorem2, theorem3, pid, lqr (got %r)' % law)
-
-
-def controller_input(params: dict, plant: PlantModel) -> Callable[[np.ndarray], np.ndarray]:
-    """
-    Return the map from the plant's physical state to what the law takes.
-
-    The adaptive laws take the paper's controller coordinates (x of (1), z of (30)); the LQR,
-    designed on the physical model's linearisation as in Example 2, and the PID take the
-    physical state, whose first entries are the outputs and their rates for these plants.
-    """
-    if params['law'] in ('theorem1', 'theorem2', 'theorem3'):
-        return plant.controller_state
-    return np.asarray
-
-
-def make_controller(params: dict, plant: PlantModel):
-    """Return the controller object of ``params['law']`` for ``plant``."""
-    law = params['law']
-    gains = controller_gains(params, plant)
-    if law == 'theorem1':
-        network = _network(params, plant)
-        weights = np.full(network.n_neurons, params['rbf.initial_weight'])
-        return Theorem1Controller(gains, network, plant.input_gain, initial_weights=weights)
-    if law == 'theorem2':
-        if not params['g_hat_initial'] > params['g_l']:
-            raise ValueError('g_hat_initial must be > g_l = %g (got %g): the projection (26) '
-                             'needs g_hat(0) > g_l' % (params['g_l'], params['g_hat_initial']))
-        network_f = _network(params, plant)
-        weights_f = np.full(network_f.n_neurons, params['rbf.initial_weight'])
-        return Theorem2Controller(gains, network_f, _network(params, plant, of_g=True),
-                                  initial_weights_f=weights_f,
-                                  initial_input_gain=params['g_hat_initial'])
-    if law == 'theorem3':
-        network = _network(params, plant)
-        weights = np.full((network.n_neurons, plant.n_outputs), params['rbf.initial_weight'])
-        return Theorem3Controller(gains, network, plant.input_gain, initial_weights=weights)
-    if law == 'pid':
-        return PIDController(gains)
-    return _make_lqr(params, plant)
 
 
 def operating_point(plant: PlantModel,
@@ -205,43 +222,79 @@ def make_reference(params: dict, plant: PlantModel):
                                params['duration_s'], order=order)
 
 
-def disturbance_specs(params: dict) -> list:
-    """Return the simulator's disturbances as the dicts plant_sims.disturbances parses."""
-    kinds = params['disturbance_kinds']
-    if list(kinds) == ['none']:
-        return []
-    columns = {name: params[key] for name, key in (
-        ('time_s', 'disturbance_times_s'), ('magnitude', 'disturbance_magnitudes'),
-        ('duration_s', 'disturbance_durations_s'),
-        ('frequency_hz', 'disturbance_frequencies_hz'))}
-    for name, values in columns.items():
-        if len(values) != len(kinds):
-            raise ValueError('disturbance_%s must have one value per disturbance kind (%d), '
-                             'got %d' % (name, len(kinds), len(values)))
-    specs = []
-    for i, kind in enumerate(kinds):
-        if kind == 'step':
-            specs.append({'kind': 'step', 'time_s': columns['time_s'][i],
-                          'magnitude': columns['magnitude'][i]})
-        else:
-            specs.append({'kind': 'sine', 'start_s': columns['time_s'][i],
-                          'duration_s': columns['duration_s'][i],
-                          'magnitude': columns['magnitude'][i],
-                          'frequency_hz': columns['frequency_hz'][i]})
-    return specs
+def _adaptive_gains(params: dict, plant: PlantModel) -> dict:
+    """Return the gains fields every adaptive law takes: kv, the lambdas, limits, leakage."""
+    low, high = _effort_limits(params, plant)
+    return {'kv': params['kv'], 'lambdas': tuple(params['lambda']), 'effort_min': low,
+            'effort_max': high, 'robust_modification': params['robust_modification'],
+            'sigma': params['sigma']}
 
 
-def make_simulator(params: dict, plant: PlantModel) -> Simulator:
-    """Return the fixed-step simulator of ``plant`` with its initial state and disturbances."""
-    initial = params['initial_state']
-    if list(initial) == [0.0]:
-        initial = plant.default_initial_state
-    elif len(initial) != plant.n_states:
-        raise ValueError('initial_state must have %d values (%s) or be [0.0] for the '
-                         'default (got %d)' % (plant.n_states, ', '.join(plant.state_names),
-                                               len(initial)))
-    if not all(math.isfinite(v) for v in initial):
-        raise ValueError('initial_state must be finite (got %r)' % (list(initial),))
-    return Simulator(plant, np.asarray(initial, dtype=float),
-                     period_ns=period_ns(params['rate_hz']), substeps=params['substeps'],
-                     disturbances=parse_disturbances(disturbance_specs(params)))
+def _siso_gains(params: dict, plant: PlantModel) -> dict:
+    """`_adaptive_gains`, with lambda checked to have n - 1 values (n: relative degree)."""
+    lambdas = params['lambda']
+    if len(lambdas) != plant.relative_degree - 1:
+        raise ValueError('lambda must have %d value%s (lambda_1..lambda_%d of (2): plant %s has '
+                         'relative degree %d) (got %d)' % (
+                             plant.relative_degree - 1, '' if plant.relative_degree == 2 else 's',
+                             plant.relative_degree - 1, plant.name, plant.relative_degree,
+                             len(lambdas)))
+    return _adaptive_gains(params, plant)
+
+
+def _initial_weights(params: dict, network: RBFNetwork, outputs: int = 1) -> np.ndarray:
+    """Return W(0): every weight ``rbf.initial_weight``, shape (N,) or (N, outputs)."""
+    shape = (network.n_neurons,) if outputs == 1 else (network.n_neurons, outputs)
+    return np.full(shape, params['rbf.initial_weight'])
+
+
+def _theorem1(params: dict, plant: PlantModel) -> Theorem1Controller:
+    gains = controller_gains(params, plant)
+    network = _network(params, plant)
+    return Theorem1Controller(gains, network, plant.input_gain,
+                              initial_weights=_initial_weights(params, network))
+
+
+def _theorem2(params: dict, plant: PlantModel) -> Theorem2Controller:
+    gains = controller_gains(params, plant)
+    if not params['g_hat_initial'] > params['g_l']:
+        raise ValueError('g_hat_initial must be > g_l = %g (got %g): the projection (26) '
+                         'needs g_hat(0) > g_l' % (params['g_l'], params['g_hat_initial']))
+    network_f = _network(params, plant)
+    return Theorem2Controller(gains, network_f, _network(params, plant, of_g=True),
+                              initial_weights_f=_initial_weights(params, network_f),
+                              initial_input_gain=params['g_hat_initial'])
+
+
+def _theorem3(params: dict, plant: PlantModel) -> Theorem3Controller:
+    gains = controller_gains(params, plant)
+    network = _network(params, plant)
+    return Theorem3Controller(gains, network, plant.input_gain,
+                              initial_weights=_initial_weights(params, network,
+                                                               plant.n_outputs))
+
+
+def _pid_gains(params: dict, plant: PlantModel) -> PIDGains:
+    n = plant.n_outputs
+    low, high = _effort_limits(params, plant)
+    return PIDGains(kp=_per(params['kp'], n, 'kp'), ki=_per(params['ki'], n, 'ki'),
+                    kd=_per(params['kd'], n, 'kd'), effort_min=low, effort_max=high,
+                    anti_windup=params['anti_windup'])
+
+
+register(Law('theorem1', lambda params, plant: Theorem1Gains(
+    adaptation_gain=params['F'], **_siso_gains(params, plant)), _theorem1, model_state=True,
+    outputs='siso'))
+register(Law('theorem2', lambda params, plant: Theorem2Gains(
+    adaptation_gain_f=params['F'], adaptation_gain_g=params['G'], g_lower=params['g_l'],
+    sliding_switch=params['sliding_switch'], boundary_layer=params['boundary_layer'],
+    projection=params['projection'], **_siso_gains(params, plant)), _theorem2,
+    model_state=True, outputs='siso'))
+register(Law('theorem3', lambda params, plant: Theorem3Gains(
+    adaptation_gain=params['F'], **_adaptive_gains(params, plant)), _theorem3,
+    model_state=True, outputs='mimo'))
+register(Law('pid', _pid_gains, lambda params, plant: PIDController(
+    controller_gains(params, plant)), model_state=False))
+# The LQR's gain is designed once, from read-only weights: its gains are the design's.
+register(Law('lqr', lambda params, plant: _make_lqr(params, plant).gains, _make_lqr,
+             model_state=False, tunable=False))

@@ -20,6 +20,7 @@ from typing import Callable, Optional, Sequence
 from adaptive_rbf_control import factory, metrics, timebase
 from adaptive_rbf_control.config import Scenario
 import numpy as np
+from plant_sims import make_plant, make_simulator
 
 
 @dataclass
@@ -87,11 +88,11 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
         or the plant leaves its valid region.
 
     """
-    plant = factory.make_plant(scenario.plant)
+    plant = make_plant(scenario.plant)
     controller = factory.make_controller(scenario.controller, plant)
     controller_input = factory.controller_input(scenario.controller, plant)
     reference = factory.make_reference(scenario.reference, plant)
-    simulator = factory.make_simulator(scenario.simulator, plant)
+    simulator = make_simulator(scenario.simulator, plant)
     nominal_ns = timebase.period_ns(scenario.controller['rate_hz'])
     for name, section in ((scenario.simulator_name, scenario.simulator),
                           ('reference', scenario.reference)):

@@ -15,9 +15,13 @@ from dataclasses import dataclass
 import math
 from typing import Any, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
+from adaptive_rbf_control.choices import (
+    ADAPTIVE_LAWS, ANTI_WINDUP, DISTURBANCE_KINDS, LAWS, PROJECTIONS, REFERENCE_KINDS,
+    ROBUST_MODIFICATIONS, SAFE_EFFORTS, SLIDING_SWITCHES, TRIGGERS)
+from adaptive_rbf_control.timebase import NS_PER_S, period_ns
+
 Value = Union[bool, int, float, str, Sequence[float], Sequence[int], Sequence[str]]
 
-LAWS = ('theorem1', 'theorem2', 'theorem3', 'pid', 'lqr')
 PLANTS = ('benchmark', 'mems', 'two_link')
 SIMULATORS = {'benchmark': 'siso_sim', 'mems': 'mems_sim', 'two_link': 'two_link_sim'}
 
@@ -44,6 +48,11 @@ class ParameterSpec:
         When True the lower bound is exclusive (``> low`` rather than ``>= low``).
     choices : tuple of str, optional
         Allowed values of a string, or of every element of a string array.
+    laws : tuple of str, optional
+        The laws this parameter belongs to (a controller declares those of its ``law``
+        only); None: every law's.
+    relation : AtLeastPeriods, optional
+        A rule that ties this parameter to another of the same table (see `check_relations`).
 
     """
 
@@ -55,6 +64,8 @@ class ParameterSpec:
     high: Optional[float] = None
     low_open: bool = False
     choices: Optional[Tuple[str, ...]] = None
+    laws: Optional[Tuple[str, ...]] = None
+    relation: Optional['AtLeastPeriods'] = None
 
     @property
     def kind(self) -> str:
@@ -140,14 +151,45 @@ def _kind_of(default: Value) -> str:
     return _kind_of(first) + '_array'
 
 
+@dataclass(frozen=True)
+class AtLeastPeriods:
+    """
+    A cross-field rule: a duration (s) of at least ``periods`` periods of the rate ``rate``.
+
+    The duration and the period are compared in integer nanoseconds, as the nodes count them.
+    """
+
+    rate: str
+    periods: int = 2
+
+    def reason(self, value: float, values: Mapping[str, Any]) -> Optional[str]:
+        """Return why ``value`` breaks the rule given the other ``values``, or None."""
+        period = period_ns(values[self.rate])
+        if round(value * NS_PER_S) >= self.periods * period:
+            return None
+        return 'must be at least %d periods of %s = %g Hz, %g s (got %g)' % (
+            self.periods, self.rate, values[self.rate], self.periods * period / NS_PER_S, value)
+
+
+class RelationError(ValueError):
+    """A set of values that breaks a cross-field rule; ``name`` is the parameter it is about."""
+
+    def __init__(self, name: str, reason: str) -> None:
+        super().__init__('%s: %s' % (name, reason))
+        self.name = name
+
+
 def _p(name, default, description, **kw) -> ParameterSpec:
     return ParameterSpec(name, default, description, **kw)
 
 
 POSITIVE = {'low': 0.0, 'low_open': True}
 NON_NEGATIVE = {'low': 0.0}
-#: What a node applies when it has no valid command to apply (see ``safe_effort``).
-SAFE_EFFORTS = ('zero', 'hold')
+# Which laws a controller parameter belongs to.
+_ADAPTIVE = {'laws': ADAPTIVE_LAWS}
+_THEOREM2 = {'laws': ('theorem2',)}
+_PID = {'laws': ('pid',)}
+_LQR = {'laws': ('lqr',)}
 #: Default of both watchdogs (s): 20 periods at 1 kHz. On a loaded 2-core machine the
 #: wall-time loop's state gaps measured p99.9 5.4 ms with a few over 10 ms in 18 s; a timeout
 #: of a few periods would trip on those scheduling stalls. With this one, 20 s of the loop
@@ -167,66 +209,72 @@ CONTROLLER = (
     _p('rate_hz', 1000.0, 'controller rate (Hz); also the lockstep step of the simulator',
        read_only=True, low=1.0, high=10000.0),
     _p('trigger', 'timer', 'when the effort is computed: timer (fixed-rate wall/sim timer) or '
-       'state (on each state message; exact lockstep)', read_only=True,
-       choices=('timer', 'state')),
+       'state (on each state message; exact lockstep)', read_only=True, choices=TRIGGERS),
     _p('kv', 20.0, 'k_v of (3)/(17), K_v = k_v I of (31): gain on the filtered error r (1/s)',
-       **POSITIVE, high=1.0e6),
+       **POSITIVE, high=1.0e6, **_ADAPTIVE),
     _p('lambda', [15.0], 'lambda_1..lambda_{n-1} of the filtered error (2) (SISO; the '
-       'polynomial must be Hurwitz), or the diagonal of Lambda (MIMO)', **POSITIVE, high=1.0e6),
+       'polynomial must be Hurwitz), or the diagonal of Lambda (MIMO)', **POSITIVE, high=1.0e6,
+       **_ADAPTIVE),
     _p('F', 5.0, 'adaptation gain F = F I of the f network, (12)/(24)/(41)', **POSITIVE,
-       high=1.0e6),
+       high=1.0e6, **_ADAPTIVE),
     _p('G', 1.0, 'adaptation gain G = G I of the g network, (26) (theorem2)', **POSITIVE,
-       high=1.0e6),
-    _p('g_l', 1.0, 'known lower bound g_l of g(x) > 0 (theorem2)', **POSITIVE, high=1.0e6),
+       high=1.0e6, **_THEOREM2),
+    _p('g_l', 1.0, 'known lower bound g_l of g(x) > 0 (theorem2)', **POSITIVE, high=1.0e6,
+       **_THEOREM2),
     _p('projection', 'discrete_safe', 'projection of the g network (theorem2): paper = (26) '
        'exactly; discrete_safe = (26) plus a minimum-norm correction keeping g_hat(x) >= g_l',
-       choices=('discrete_safe', 'paper')),
+       choices=PROJECTIONS, **_THEOREM2),
     _p('sliding_switch', 'saturation', 'switch of the sliding term u2 (theorem2): saturation '
        'or tanh with boundary_layer (no chattering at a finite rate), or sign (the paper)',
-       choices=('sign', 'saturation', 'tanh')),
+       choices=SLIDING_SWITCHES, **_THEOREM2),
     _p('boundary_layer', 0.05, 'width of the boundary layer of the saturation/tanh switch '
-       '(units of r); must be > 0 for those', **NON_NEGATIVE, high=1.0e6),
+       '(units of r); must be > 0 for those', **NON_NEGATIVE, high=1.0e6, **_THEOREM2),
     _p('robust_modification', 'none', 'robust weight update: none (the paper), sigma '
-       '(sigma-modification) or e_modification', choices=('none', 'sigma', 'e_modification')),
-    _p('sigma', 0.0, 'gain of the sigma- or e-modification', **NON_NEGATIVE, high=1.0e6),
+       '(sigma-modification) or e_modification', choices=ROBUST_MODIFICATIONS, **_ADAPTIVE),
+    _p('sigma', 0.0, 'gain of the sigma- or e-modification', **NON_NEGATIVE, high=1.0e6,
+       **_ADAPTIVE),
     _p('effort_min', [-1.0e6], 'lower effort limit, one value or one per input (effort unit)'),
     _p('effort_max', [1.0e6], 'upper effort limit, one value or one per input (effort unit)'),
-    _p('kp', [100.0], 'PID proportional gain, one value or one per output', **NON_NEGATIVE),
-    _p('ki', [10.0], 'PID integral gain (1/s), one value or one per output', **NON_NEGATIVE),
-    _p('kd', [20.0], 'PID derivative gain (s), one value or one per output', **NON_NEGATIVE),
+    _p('kp', [100.0], 'PID proportional gain, one value or one per output', **NON_NEGATIVE,
+       **_PID),
+    _p('ki', [10.0], 'PID integral gain (1/s), one value or one per output', **NON_NEGATIVE,
+       **_PID),
+    _p('kd', [20.0], 'PID derivative gain (s), one value or one per output', **NON_NEGATIVE,
+       **_PID),
     _p('anti_windup', 'back_calculation', 'PID anti-windup: back_calculation or clamping',
-       choices=('back_calculation', 'clamping')),
+       choices=ANTI_WINDUP, **_PID),
     _p('lqr_q', [1.0], 'LQR state weight: the diagonal of Q (one value per state)',
-       read_only=True, **NON_NEGATIVE),
+       read_only=True, **NON_NEGATIVE, **_LQR),
     _p('lqr_r', [1.0], 'LQR effort weight: the diagonal of R (one value per input)',
-       read_only=True, **POSITIVE),
+       read_only=True, **POSITIVE, **_LQR),
     _p('lqr_set_point', [0.5], 'LQR: the output value whose equilibrium the regulator is '
-       'designed about and regulates to (one per output)', read_only=True),
+       'designed about and regulates to (one per output)', read_only=True, **_LQR),
     _p('lqr_discrete', True, 'design the LQR on the ZOH discretisation at rate_hz (true) or '
-       'in continuous time (false)', read_only=True),
+       'in continuous time (false)', read_only=True, **_LQR),
     _p('rbf.neurons', 30, 'number of Gaussian neurons of each network', read_only=True,
-       low=1, high=10000),
+       low=1, high=10000, **_ADAPTIVE),
     _p('rbf.centre_low', [0.0], 'lower corner of the box the centres are drawn from, one '
-       'value or one per network input', read_only=True),
+       'value or one per network input', read_only=True, **_ADAPTIVE),
     _p('rbf.centre_high', [1.0], 'upper corner of the box the centres are drawn from',
-       read_only=True),
+       read_only=True, **_ADAPTIVE),
     _p('rbf.width', [1.0], 'Gaussian width sigma, one value or one per network input '
-       '(units of the input)', read_only=True, **POSITIVE),
+       '(units of the input)', read_only=True, **POSITIVE, **_ADAPTIVE),
     _p('rbf.normalised', False, 'normalise the basis of the f network to sum 1',
-       read_only=True),
+       read_only=True, **_ADAPTIVE),
     _p('rbf.normalised_g', True, 'normalise the basis of the g network (theorem2) to sum 1: '
        'g_hat is then a convex combination of P, which discrete_safe keeps >= g_l',
-       read_only=True),
+       read_only=True, **_THEOREM2),
     _p('rbf.seed', 1, 'seed of the random centres of the f network (the g network uses '
-       'seed + 1)', read_only=True, low=0),
+       'seed + 1)', read_only=True, low=0, **_ADAPTIVE),
     _p('rbf.initial_weight', 0.0, 'initial value of every weight of the f network',
-       read_only=True),
+       read_only=True, **_ADAPTIVE),
     _p('g_hat_initial', 2.0, "initial estimate g_hat of g, scaled into the g network's "
-       'weights at start; must exceed g_l (theorem2)', read_only=True, **POSITIVE),
+       'weights at start; must exceed g_l (theorem2)', read_only=True, **POSITIVE,
+       **_THEOREM2),
     _p('state_timeout_s', WATCHDOG_TIMEOUT_S, 'watchdog: with no valid state (or reference) '
        'for this long (wall time, s; at least 2 periods) the controller publishes safe_effort '
        'and freezes adaptation until one comes (with use_sim_time it only reports the stall)',
-       read_only=True, **POSITIVE, high=60.0),
+       read_only=True, **POSITIVE, high=60.0, relation=AtLeastPeriods('rate_hz')),
     _p('safe_effort', 'zero', 'effort published when none can be computed (stale or refused '
        'input, shutdown): zero (0 clipped into the effort limits) or hold (the last effort '
        'computed)', read_only=True, choices=SAFE_EFFORTS),
@@ -241,7 +289,7 @@ REFERENCE = (
     _p('plant', 'benchmark', 'the plant whose outputs the reference is for', read_only=True,
        choices=PLANTS),
     _p('kind', 'sine', 'trajectory: sine, constant or smooth_step', read_only=True,
-       choices=('sine', 'constant', 'smooth_step')),
+       choices=REFERENCE_KINDS),
     _p('order', 2, 'highest derivative published (the relative degree n)', read_only=True,
        low=0, high=3),
     _p('rate_hz', 1000.0, "publishing rate in wall time (Hz); in lockstep the simulator's "
@@ -285,7 +333,7 @@ SIMULATOR = (
        'subscribers (the controller; the scenario runner asks for one more when it records)',
        read_only=True, low=1, high=100),
     _p('disturbance_kinds', ['none'], 'output disturbances: step or sine, one per '
-       'disturbance (none: no disturbance)', read_only=True, choices=('none', 'step', 'sine')),
+       'disturbance (none: no disturbance)', read_only=True, choices=DISTURBANCE_KINDS),
     _p('disturbance_times_s', [0.0], 'time of each step, or start of each sine (s)',
        read_only=True, **NON_NEGATIVE),
     _p('disturbance_magnitudes', [0.0], 'size of each disturbance (output unit)',
@@ -297,7 +345,7 @@ SIMULATOR = (
     _p('effort_timeout_s', WATCHDOG_TIMEOUT_S, 'watchdog: with no valid effort for this long '
        '(wall time, s; at least 2 periods) the wall-time simulator integrates safe_effort '
        'until an effort comes; in lockstep, which waits for each effort, it only reports the '
-       'stall', read_only=True, **POSITIVE, high=60.0),
+       'stall', read_only=True, **POSITIVE, high=60.0, relation=AtLeastPeriods('rate_hz')),
     _p('safe_effort', 'zero', 'effort integrated after effort_timeout_s: zero, or hold (the '
        'last effort received, kept)', read_only=True, choices=SAFE_EFFORTS),
 )
@@ -351,6 +399,65 @@ def defaults(table: Sequence[ParameterSpec]) -> dict:
     return {spec.name: spec.default for spec in table}
 
 
+def law_table(law: str, table: Sequence[ParameterSpec] = CONTROLLER) -> tuple:
+    """
+    Return the parameters of a controller of ``law``: the common ones and the law's own.
+
+    Raises
+    ------
+    ValueError
+        If ``law`` is not one of :data:`LAWS`.
+
+    """
+    if law not in LAWS:
+        raise ValueError('law must be one of %s (got %r)' % (', '.join(LAWS), law))
+    return tuple(spec for spec in table if spec.laws is None or law in spec.laws)
+
+
+def law_of(table: Sequence[ParameterSpec], values: Mapping[str, Any]) -> Optional[str]:
+    """Return the law ``values`` select in ``table`` (None for a table without laws)."""
+    specs = {spec.name: spec for spec in table}
+    if not any(spec.laws for spec in table) or 'law' not in specs:
+        return None
+    return values.get('law', specs['law'].default)
+
+
+def foreign(table: Sequence[ParameterSpec], names: Iterable[str], law: str) -> Optional[str]:
+    """
+    Return why ``names`` that belong to other laws than ``law`` are refused, or None.
+
+    The message names each such key with its laws, and the parameters ``law`` has.
+    """
+    others = {}
+    for spec in table:
+        if spec.name in names and spec.laws is not None and law not in spec.laws:
+            others.setdefault(', '.join(spec.laws), []).append(spec.name)
+    if not others:
+        return None
+    parts = ['%s: %s of law %s' % (', '.join(sorted(keys)),
+                                   'a parameter' if len(keys) == 1 else 'parameters', laws)
+             for laws, keys in sorted(others.items())]
+    return '%s, not of law %s (the law of this controller); law %s has: %s' % (
+        '; '.join(parts), law, law, ', '.join(sorted(s.name for s in law_table(law, table))))
+
+
+def check_relations(table: Sequence[ParameterSpec], values: Mapping[str, Any]) -> None:
+    """
+    Check the cross-field rules of ``table`` on a whole set of ``values``.
+
+    Raises
+    ------
+    RelationError
+        ``<name>: <reason>`` for the first parameter whose rule the values break.
+
+    """
+    for spec in table:
+        if spec.relation is not None and spec.name in values:
+            reason = spec.relation.reason(values[spec.name], values)
+            if reason is not None:
+                raise RelationError(spec.name, reason)
+
+
 def validate(table: Sequence[ParameterSpec], values: Mapping[str, Any],
              where: str = '') -> dict:
     """
@@ -359,16 +466,23 @@ def validate(table: Sequence[ParameterSpec], values: Mapping[str, Any],
     Parameters
     ----------
     table : sequence of ParameterSpec
-        The node's parameter table.
+        The node's parameter table (for the controller, every law's: the values' ``law``
+        selects its own, :func:`law_table`).
     values : mapping
         Flat ``{name: value}`` (nested YAML groups joined with dots, see :func:`flatten`).
     where : str
         Where the values come from (a file and section), put in front of every error.
 
+    Returns
+    -------
+    dict
+        The values over the defaults of the parameters of the selected law only.
+
     Raises
     ------
     ValueError
-        On an unknown name (listing the known ones) or a value out of range, with the
+        On an unknown name (listing the known ones), a name of another law (naming its law),
+        a value out of range, or a set of values that breaks a cross-field rule, with the
         reason that says what is allowed.
 
     """
@@ -379,12 +493,26 @@ def validate(table: Sequence[ParameterSpec], values: Mapping[str, Any],
         raise ValueError('%sunknown parameter%s %s; known: %s' % (
             prefix, 's' if len(unknown) > 1 else '', ', '.join(unknown),
             ', '.join(sorted(specs))))
+    law = law_of(table, values)
+    if law is not None:
+        try:
+            law = specs['law'].check(law)
+        except ValueError as error:
+            raise ValueError(prefix + str(error)) from None
+        refused = foreign(table, values, law)
+        if refused is not None:
+            raise ValueError(prefix + refused)
+        table = law_table(law, table)
     merged = defaults(table)
     for name, value in values.items():
         try:
             merged[name] = specs[name].check(value)
         except ValueError as error:
             raise ValueError(prefix + str(error)) from None
+    try:
+        check_relations(table, merged)
+    except RelationError as error:
+        raise ValueError(prefix + str(error)) from None
     return merged
 
 
@@ -401,13 +529,14 @@ def flatten(tree: Mapping[str, Any], prefix: str = '') -> dict:
 
 
 def markdown_table() -> str:
-    """Return every node's parameters as the Markdown table the README shows."""
+    """Return every node's parameters as the Markdown table the README shows (laws named)."""
     lines = ['| node | parameter | type | default | allowed | read-only | what |',
              '|---|---|---|---|---|---|---|']
     for node, table in TABLES.items():
         for spec in table:
             lines.append('| %s | `%s` | %s | `%s` | %s | %s | %s |' % (
-                node, spec.name, spec.kind, spec.default, spec.allowed(),
+                node if spec.laws is None else '%s (%s)' % (node, ', '.join(spec.laws)),
+                spec.name, spec.kind, spec.default, spec.allowed(),
                 'yes' if spec.read_only else '', spec.description.replace('|', '/')))
     return '\n'.join(lines)
 

@@ -33,6 +33,7 @@ import sys
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from adaptive_rbf_control.config import check_parameter_files, ConfigError, read_sections
+from adaptive_rbf_control import parameters
 from adaptive_rbf_control.parameters import ParameterSpec
 from adaptive_rbf_control.timebase import NS_PER_S
 from builtin_interfaces.msg import Time
@@ -258,6 +259,10 @@ class ParameterSources:
                     value = text
                 self._last[key] = ('command line', value)
 
+    def keys(self) -> List[str]:
+        """Return every key the files and the command line give."""
+        return list(self._last)
+
     def where(self, key: str) -> str:
         """Return the file (or ``command line``) that sets ``key``."""
         return self._last.get(key, ('command line', None))[0]
@@ -285,7 +290,10 @@ def _reason(spec: ParameterSpec, value: object) -> str:
 def declare_table(node: Node, table: Sequence[ParameterSpec],
                   argv: Optional[Sequence[str]] = None) -> Tuple[dict, ParameterSources]:
     """
-    Declare every parameter of ``table`` on ``node`` and return the values and a locator.
+    Declare the parameters of ``table`` on ``node`` and return the values and a locator.
+
+    For a table of several laws (the controller's) the ``law`` parameter is declared first
+    and then only the parameters of that law (:func:`parameters.law_table`).
 
     Parameters
     ----------
@@ -306,18 +314,42 @@ def declare_table(node: Node, table: Sequence[ParameterSpec],
     Raises
     ------
     ConfigError
-        ``<file>: <key>: <reason>`` for a value of the wrong type or out of range, or a key the
-        node does not have.
+        ``<file>: <key>: <reason>`` for a value of the wrong type or out of range, a key the
+        node does not have, a key of another law, or values that break a cross-field rule
+        (the messages of :func:`parameters.validate`).
 
     """
     sources = ParameterSources(node, argv)
     specs = {spec.name: spec for spec in table}
+    values = {}
+    own = table
+    if parameters.law_of(table, {}) is not None:
+        values.update(_declare(node, sources, (specs['law'],)))
+        own = parameters.law_table(values['law'], table)
     for path, given in sources.files.items():
         unknown = sorted(set(given) - set(specs) - set(_RCLPY_PARAMETERS))
         unknown = [k for k in unknown if not k.startswith('qos_overrides.')]
         if unknown:
             raise ConfigError('%s: %s: unknown parameter of %s; known: %s' % (
-                path, ', '.join(unknown), node.get_name(), ', '.join(sorted(specs))))
+                path, ', '.join(unknown), node.get_name(),
+                ', '.join(sorted(spec.name for spec in own))))
+    if values:
+        refused = parameters.foreign(table, sources.keys(), values['law'])
+        if refused is not None:
+            first = next(k for k in sorted(sources.keys())
+                         if parameters.foreign(table, [k], values['law']))
+            raise ConfigError('%s: %s' % (sources.where(first), refused))
+        table = [spec for spec in own if spec.name != 'law']
+    values.update(_declare(node, sources, table))
+    try:
+        parameters.check_relations(table, values)
+    except parameters.RelationError as error:
+        raise ConfigError('%s: %s' % (sources.where(error.name), error)) from None
+    return values, sources
+
+
+def _declare(node: Node, sources: ParameterSources, table: Sequence[ParameterSpec]) -> dict:
+    """Declare ``table``'s parameters; return their values checked, or raise ConfigError."""
     for spec in table:
         try:
             node.declare_parameter(spec.name, spec.default, descriptor(spec))
@@ -333,7 +365,7 @@ def declare_table(node: Node, table: Sequence[ParameterSpec],
         except ValueError:
             raise ConfigError('%s: %s: %s' % (sources.where(spec.name), spec.name,
                                               _reason(spec, value))) from None
-    return values, sources
+    return values
 
 
 def make_executor(context: Optional[Context] = None):

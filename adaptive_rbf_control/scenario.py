@@ -54,10 +54,11 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
-from adaptive_rbf_control import cdr, factory, metrics, ros_common, timebase
+from adaptive_rbf_control import cdr, metrics, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError, load_scenario, Scenario
 from adaptive_rbf_control.nodes.controller import EFFORT_INTERNAL
 import numpy as np
+from plant_sims import make_plant
 import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
@@ -248,7 +249,7 @@ class Watcher(Node):
 
 def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bool) -> dict:
     """Return the run's figures from what ``watcher`` received (see the module docstring)."""
-    plant = factory.make_plant(scenario.plant)
+    plant = make_plant(scenario.plant)
     outputs = list(plant.output_names)
     names = watcher.names or []
     if realtime:

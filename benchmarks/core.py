@@ -26,6 +26,7 @@ from adaptive_rbf_control import factory, timebase
 from adaptive_rbf_control.config import load_scenario
 from adaptive_rbf_control.offline import run_offline
 import numpy as np
+from plant_sims import make_plant
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 #: The scenario whose loop each law is measured on (30 neurons for the adaptive laws).
@@ -102,7 +103,7 @@ def recorded_ticks(config: Path, ticks: int) -> Tuple[dict, object, List[Tick]]:
     params = scenario.controller
     period = timebase.period_ns(params['rate_hz'])
     result = run_offline(scenario, duration_s=ticks * period / timebase.NS_PER_S)
-    plant = factory.make_plant(scenario.plant)
+    plant = make_plant(scenario.plant)
     controller_input = factory.controller_input(params, plant)
     reference = factory.make_reference(scenario.reference, plant)
     inputs = []

@@ -4,8 +4,9 @@ ROS-free models of the three plants of Kar and Behera (2009) and their simulator
 `make_plant(name, **params)` builds a plant by registry name: 'benchmark' (Example 1, (43)),
 'mems' (Example 2, (44)-(48)) or 'two_link' (Example 3, (49)-(50)). `Simulator` integrates
 one with RK4 under a zero-order-hold effort; `parse_disturbances` builds the output
-disturbances of Section 4.2 from configuration. Nothing here imports rclpy (the ROS node is
-plant_sims.sim_node).
+disturbances of Section 4.2 from configuration; `make_simulator(values, plant)` builds the
+simulator from the ``simulator`` parameters (`plant_sims.build`). Nothing here imports rclpy
+(the ROS node is plant_sims.sim_node) nor anything of the controller side.
 """
 
 import inspect
@@ -14,6 +15,7 @@ from typing import Mapping
 
 from plant_sims.base import PlantModel, PlantOutOfRange
 from plant_sims.benchmark import BenchmarkPlant
+from plant_sims.build import disturbance_specs, make_simulator
 from plant_sims.disturbances import parse_disturbances, SineDisturbance, StepDisturbance
 from plant_sims.integrator import Simulator
 from plant_sims.mems import MemsActuator
@@ -58,7 +60,7 @@ def make_plant(name: str, **params: float) -> PlantModel:
 
 
 __all__ = [
-    'BenchmarkPlant', 'make_plant', 'MemsActuator', 'parse_disturbances', 'PLANTS',
-    'PlantModel', 'PlantOutOfRange', 'SineDisturbance', 'Simulator', 'StepDisturbance',
-    'TwoLinkArm',
+    'BenchmarkPlant', 'disturbance_specs', 'make_plant', 'make_simulator', 'MemsActuator',
+    'parse_disturbances', 'PLANTS', 'PlantModel', 'PlantOutOfRange', 'SineDisturbance',
+    'Simulator', 'StepDisturbance', 'TwoLinkArm',
 ]

@@ -72,10 +72,11 @@ import sys
 import time
 from typing import List, Optional
 
-from adaptive_rbf_control import cdr, factory, guards, parameters, ros_common, timebase
+from adaptive_rbf_control import cdr, guards, parameters, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
+import plant_sims as factory  # make_plant, make_simulator
 from plant_sims.base import PlantOutOfRange
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock

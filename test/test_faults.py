@@ -27,6 +27,7 @@ from adaptive_rbf_control.laws.common import NonFiniteInput
 from adaptive_rbf_control.offline import run_offline
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
+from plant_sims import make_plant, make_simulator
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -48,10 +49,10 @@ LAW_SCENARIOS = ('example1_f_unknown', 'example1_f_g_unknown', 'mems_adaptive', 
 def _loop_objects(name: str):
     """Return (controller, controller_input, good state, good reference) of a scenario."""
     scenario = load_scenario(CONFIG / ('%s.yaml' % name))
-    plant = factory.make_plant(scenario.plant)
+    plant = make_plant(scenario.plant)
     controller = factory.make_controller(scenario.controller, plant)
     as_input = factory.controller_input(scenario.controller, plant)
-    state = as_input(factory.make_simulator(scenario.simulator, plant).state)
+    state = as_input(make_simulator(scenario.simulator, plant).state)
     reference = factory.make_reference(scenario.reference, plant).sample(0.01).copy()
     return controller, as_input, state, reference
 

@@ -323,7 +323,7 @@ def test_reference_publishes_ahead_of_clock(node_processes, probe):
     probe.spin_until(lambda: clock.get_subscription_count() >= 2
                      and subscription.get_publisher_count() > 0, 'the reference node')
     values = parameters.validate(parameters.REFERENCE, {})
-    reference = factory.make_reference(values, factory.make_plant(values['plant']))
+    reference = factory.make_reference(values, make_plant(values['plant']))
 
     def steps(first, last):
         return list(range(first * period, (last + 1) * period, period))

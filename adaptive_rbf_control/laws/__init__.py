@@ -1,11 +1,15 @@
-"""The adaptive control laws of Kar and Behera (2009): Theorems 1, 2 and 3."""
+"""The adaptive control laws of Kar and Behera (2009), Theorems 1, 2 and 3, and their protocol."""
 
 from adaptive_rbf_control.laws.common import NonFiniteInput, StepResult
+from adaptive_rbf_control.laws.protocol import Controller, GainedController, Gains
 from adaptive_rbf_control.laws.theorem1 import Theorem1Controller, Theorem1Gains
 from adaptive_rbf_control.laws.theorem2 import Theorem2Controller, Theorem2Gains
 from adaptive_rbf_control.laws.theorem3 import Theorem3Controller, Theorem3Gains
 
 __all__ = [
+    'Controller',
+    'GainedController',
+    'Gains',
     'NonFiniteInput',
     'StepResult',
     'Theorem1Controller',

@@ -111,6 +111,7 @@ from adaptive_rbf_control import cdr, factory, guards, parameters, ros_common, t
 from adaptive_rbf_control.config import ConfigError
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
+from plant_sims import make_plant
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -180,23 +181,20 @@ class ControllerNode(Node):
 
     def __init__(self, argv: Optional[List[str]] = None) -> None:
         super().__init__('controller')
-        self._specs = {spec.name: spec for spec in parameters.CONTROLLER}
+        # Only the parameters of the law's own table are declared (parameters.law_table).
         values, sources = ros_common.declare_table(self, parameters.CONTROLLER, argv)
+        self._specs = {spec.name: spec for spec in parameters.law_table(values['law'])}
         try:
-            plant = factory.make_plant(values['plant'])
+            plant = make_plant(values['plant'])
             controller = factory.make_controller(values, plant)
             # A second controller built the same way: candidate gains are installed in it to
             # run every check of set_gains without touching the live one.
-            spare = None if values['law'] == 'lqr' else factory.make_controller(values, plant)
+            spare = (factory.make_controller(values, plant)
+                     if factory.REGISTRY[values['law']].tunable else None)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
         period_ns = timebase.period_ns(values['rate_hz'])
         timeout_ns = round(values['state_timeout_s'] * timebase.NS_PER_S)
-        if timeout_ns < 2 * period_ns:
-            raise ConfigError('%s: state_timeout_s: must be at least 2 periods of rate_hz = %g '
-                              'Hz, %g s (got %g)' % (
-                                  sources.where('state_timeout_s'), values['rate_hz'],
-                                  2 * period_ns / timebase.NS_PER_S, values['state_timeout_s']))
         self._values = values
         self._plant = plant
         self._controller = controller
@@ -596,11 +594,14 @@ class ControllerNode(Node):
         try:
             for change in mine:
                 candidate[change.name] = self._specs[change.name].check(_plain(change.value))
+            parameters.check_relations(self._specs.values(), candidate)
             if self._spare is None:
-                raise ValueError('law lqr designs its gain once, at start, from lqr_q, lqr_r '
-                                 'and lqr_set_point; %s cannot change while it runs (restart '
-                                 'the controller with new values)'
-                                 % ', '.join(p.name for p in mine))
+                raise ValueError('law %s designs its gain once, at start, from %s; %s cannot '
+                                 'change while it runs (restart the controller with new '
+                                 'values)' % (self._values['law'], ', '.join(
+                                     name for name, spec in self._specs.items()
+                                     if spec.laws and spec.read_only),
+                                     ', '.join(p.name for p in mine)))
             gains = factory.controller_gains(candidate, self._plant)
             self._spare.set_gains(gains)
         except ValueError as error:

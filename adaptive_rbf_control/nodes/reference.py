@@ -63,6 +63,7 @@ from typing import Dict, List, Optional
 from adaptive_rbf_control import factory, parameters, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
 from builtin_interfaces.msg import Duration
+from plant_sims import make_plant
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -92,7 +93,7 @@ class ReferenceNode(Node):
         super().__init__('reference')
         values, sources = ros_common.declare_table(self, parameters.REFERENCE, argv)
         try:
-            self._plant = factory.make_plant(values['plant'])
+            self._plant = make_plant(values['plant'])
             self._reference = factory.make_reference(values, self._plant)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
