@@ -13,7 +13,7 @@ from adaptive_rbf_control.choices import ANTI_WINDUP
 from adaptive_rbf_control.laws.common import (
     as_reference, as_state, check_dt, choice, limit_arrays, NonFiniteInput, positive_number,
     scalar_or_vector, StepResult)
-from adaptive_rbf_control.laws.protocol import Gains, GainedController
+from adaptive_rbf_control.laws.protocol import GainedController, Gains
 import numpy as np
 import scipy.linalg
 

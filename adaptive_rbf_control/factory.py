@@ -67,7 +67,7 @@ class Law:
 
     @property
     def parameters(self) -> Tuple[str, ...]:
-        """Return the names of the law's parameters (the common ones included)."""
+        """Return the names of the law's own and the common controller parameters."""
         return tuple(spec.name for spec in parameters.law_table(self.name))
 
     def fits(self, plant: PlantModel) -> bool:
@@ -94,8 +94,8 @@ def law_of(params: dict, plant: Optional[PlantModel] = None) -> Law:
     """Return the registry entry of ``params['law']``, checked against ``plant``."""
     law = _REGISTRY.get(params['law'])
     if law is None:
-        raise ValueError('law must be one of %s (got %r)' % (', '.join(_REGISTRY),
-                                                              params['law']))
+        raise ValueError('law must be one of %s (got %r)' % (
+            ', '.join(_REGISTRY), params['law']))
     if plant is not None and not law.fits(plant):
         fitting = [name for name, entry in _REGISTRY.items() if entry.fits(plant)]
         raise ValueError('law %s does not fit plant %s (%d outputs): use %s or %s' % (

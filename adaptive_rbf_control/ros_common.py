@@ -32,8 +32,8 @@ import struct
 import sys
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from adaptive_rbf_control.config import check_parameter_files, ConfigError, read_sections
 from adaptive_rbf_control import parameters
+from adaptive_rbf_control.config import check_parameter_files, ConfigError, read_sections
 from adaptive_rbf_control.parameters import ParameterSpec
 from adaptive_rbf_control.timebase import NS_PER_S
 from builtin_interfaces.msg import Time

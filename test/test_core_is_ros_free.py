@@ -1,5 +1,6 @@
 """The control core and the plant models import numpy and scipy only, never rclpy."""
 
+import ast
 from pathlib import Path
 import subprocess
 import sys
@@ -14,7 +15,8 @@ CORE = ('adaptive_rbf_control.rbf', 'adaptive_rbf_control.filtered_error',
         'adaptive_rbf_control.factory', 'adaptive_rbf_control.offline',
         'adaptive_rbf_control.guards', 'adaptive_rbf_control.recording',
         'adaptive_rbf_control.figures', 'adaptive_rbf_control.paper',
-        'adaptive_rbf_control.replay', 'adaptive_rbf_control.cdr', 'plant_sims',
+        'adaptive_rbf_control.replay', 'adaptive_rbf_control.cdr',
+        'adaptive_rbf_control.choices', 'plant_sims', 'plant_sims.build',
         'plant_sims.integrator', 'plant_sims.disturbances', 'plant_sims.benchmark',
         'plant_sims.mems', 'plant_sims.two_link')
 
@@ -28,3 +30,22 @@ def test_importing_does_not_import_rclpy(module):
                             cwd=ROOT, timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == '[]', '%s imports %s' % (module, result.stdout)
+
+
+#: What the plant package may use of adaptive_rbf_control: the neutral modules.
+NEUTRAL = {'adaptive_rbf_control', 'adaptive_rbf_control.parameters',
+           'adaptive_rbf_control.config', 'adaptive_rbf_control.timebase',
+           'adaptive_rbf_control.cdr', 'adaptive_rbf_control.guards',
+           'adaptive_rbf_control.ros_common', 'adaptive_rbf_control.choices'}
+
+
+@pytest.mark.parametrize('module', ['plant_sims', 'plant_sims.build', 'plant_sims.sim_node'])
+def test_the_plants_import_nothing_of_the_controller_side(module):
+    """plant_sims uses only the neutral modules: no laws, network, factory or nodes."""
+    code = ('import sys, %s; print(sorted(m for m in sys.modules '
+            'if m.startswith("adaptive_rbf_control")))' % module)
+    result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                            cwd=ROOT, timeout=60)
+    assert result.returncode == 0, result.stderr
+    imported = set(ast.literal_eval(result.stdout))
+    assert imported <= NEUTRAL, '%s imports %s' % (module, sorted(imported - NEUTRAL))

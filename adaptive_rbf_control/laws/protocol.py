@@ -92,7 +92,6 @@ class Gains:
         return {'sigma': finite_number('sigma', self.sigma, 0.0)}
 
 
-
 class SisoGains(Gains):
     """Base of the gains of a SISO law (Theorems 1 and 2): ``kv`` and the lambdas of (2)."""
 

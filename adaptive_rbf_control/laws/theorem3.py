@@ -8,7 +8,7 @@ from adaptive_rbf_control.filtered_error import MimoFilteredError
 from adaptive_rbf_control.laws.common import (
     all_finite, as_reference, as_state, check_dt, checked_weights, clip_effort, diagonal,
     leakage, limit_arrays, NetworkWeights, NonFiniteInput, norm, scalar_or_vector, StepResult)
-from adaptive_rbf_control.laws.protocol import Gains, GainedController, install_adaptation
+from adaptive_rbf_control.laws.protocol import GainedController, Gains, install_adaptation
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
