@@ -179,29 +179,9 @@ class PIDController(GainedController):
         """
         Compute the effort and then update the integral over dt.
 
-        Parameters
-        ----------
-        t : float
-            Time (s), unused (common interface).
-        dt : float
-            Measured period (s), finite and > 0.
-        state : array_like
-            State holding y_i at output_index[i] and y_i' at output_index[i] + m (other
-            entries are ignored).
-        reference : array_like, shape (m, >= 2)
-            Row i: y_d_i, y_d_i', ...
-
-        Returns
-        -------
-        StepResult
-            Effort (m,) (an array reused between calls) and internals.
-
-        Raises
-        ------
-        NonFiniteInput
-            NaN/Inf in the used state or reference entries, or a bad dt; the integral is then
-            unchanged.
-
+        As `Controller.step`, with ``state`` holding y_i at output_index[i] and y_i' at
+        output_index[i] + m (other entries are ignored) and ``reference`` (m, >= 2), row i
+        y_d_i, y_d_i', ...; a refused step leaves the integral unchanged.
         """
         dt = check_dt(dt)
         m = self._m
@@ -551,27 +531,8 @@ class LQRController(GainedController):
         """
         Return u = u_eq - K (x - x_ref), clipped into the effort limits.
 
-        Parameters
-        ----------
-        t : float
-            Time (s), unused (common interface).
-        dt : float
-            Measured period (s), finite and > 0 (checked for the common interface).
-        state : array_like, shape (n_states,)
-            State in the coordinates of the linearisation.
-        reference : array_like, shape (n_outputs, >= order + 1)
-            Reference derivatives.
-
-        Returns
-        -------
-        StepResult
-            Effort (m,) (an array reused between calls) and internals.
-
-        Raises
-        ------
-        NonFiniteInput
-            NaN/Inf in the state or the used reference entries, or a bad dt.
-
+        As `Controller.step`, with ``state`` in the coordinates of the linearisation and
+        ``reference`` (n_outputs, >= order + 1); t is unused and dt only checked.
         """
         check_dt(dt)
         x = as_state('state', state, self._x_eq.shape).tolist()

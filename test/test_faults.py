@@ -416,7 +416,7 @@ def _out_of_range(spec) -> list:
 def _parameter_cases() -> list:
     """Every way a single ``ros2 param set`` on the default controller must fail, and why."""
     cases = []
-    for spec in parameters.CONTROLLER:
+    for spec in parameters.law_table(parameters.defaults(parameters.CONTROLLER)['law']):
         if spec.read_only:
             cases.append((spec.name, spec.default, 'read-only'))
             continue

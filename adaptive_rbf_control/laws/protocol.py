@@ -50,11 +50,33 @@ class Controller(Protocol):
     def step(self, t: float, dt: float, state: np.ndarray, reference: np.ndarray
              ) -> StepResult:
         """
-        Compute the effort for this period and update the law's state over dt.
+        Compute the effort for this period, then update the law's state over dt.
 
-        ``state`` is what the law takes (x, z or the physical state), ``reference`` the
-        array (n_outputs, >= order + 1) of y_d^(0..order). A refused step (`NonFiniteInput`)
-        changes nothing.
+        Parameters
+        ----------
+        t : float
+            Time (s); the laws are time invariant, t is for the common interface.
+        dt : float
+            Measured period (s), finite and > 0: the forward Euler step of the updates.
+        state : array_like
+            What the law takes: x of (1), z of (30), or the physical state (baselines).
+        reference : array_like, shape (n_outputs, >= order + 1)
+            Row i: y_d_i and its derivatives; columns beyond ``order`` are ignored.
+
+        Returns
+        -------
+        StepResult
+            The effort (n_inputs,) clipped into the limits (an array reused between calls),
+            and the internals.
+
+        Raises
+        ------
+        NonFiniteInput
+            NaN/Inf in the state or the reference, a bad dt, or a non-finite effort or
+            update; the law's state is then unchanged.
+        ValueError
+            A state or reference of the wrong shape (a programming error).
+
         """
 
     def set_gains(self, gains: Any) -> None:

@@ -139,31 +139,11 @@ class Theorem1Controller(GainedController):
     def step(self, t: float, dt: float, state: np.ndarray, reference: np.ndarray
              ) -> StepResult:
         """
-        Compute the effort for this period and update the weights over dt.
+        Compute u of (3) for this period, then take the forward Euler step of (12) over dt.
 
-        Parameters
-        ----------
-        t : float
-            Time (s); the law is time invariant, t is for the common interface.
-        dt : float
-            Measured period (s), finite and > 0: the forward Euler step of (12).
-        state : array_like, shape (n,)
-            x = (x1, ..., xn) of plant (1).
-        reference : array_like, shape (1, >= n+1)
-            y_d^(0..n).
-
-        Returns
-        -------
-        StepResult
-            Effort (1,) clipped into the limits (an array reused between calls), and
-            internals.
-
-        Raises
-        ------
-        NonFiniteInput
-            NaN/Inf in the state or the reference, a bad dt, g(x) zero or not finite, or a
-            non-finite effort or weight update; the weights are then unchanged.
-
+        As `Controller.step`, with ``state`` x = (x1, ..., xn) of plant (1) and ``reference``
+        (1, >= n + 1) holding y_d^(0..n); the effort (1,) is clipped into the limits. Also
+        refused (`NonFiniteInput`, the weights unchanged): g(x) zero or not finite.
         """
         dt = check_dt(dt)
         n = self._order

@@ -170,33 +170,12 @@ class Theorem3Controller(GainedController):
     def step(self, t: float, dt: float, state: np.ndarray, reference: np.ndarray
              ) -> StepResult:
         """
-        Compute the effort for this period and update the weights over dt.
+        Compute u of (31) for this period, then take the forward Euler step of (41) over dt.
 
-        Parameters
-        ----------
-        t : float
-            Time (s); the law is time invariant, t is for the common interface.
-        dt : float
-            Measured period (s), finite and > 0: the forward Euler step of (41).
-        state : array_like, shape (2n,)
-            z = (z1, z2) of plant (30).
-        reference : array_like, shape (n, >= 3)
-            Row i: z1d_i, z1d_i', z1d_i''.
-
-        Returns
-        -------
-        StepResult
-            Effort (m,) clipped into the limits (an array reused between calls), and
-            internals.
-
-        Raises
-        ------
-        NonFiniteInput
-            NaN/Inf in the state or reference, a bad dt, g(z) not finite or g g^T singular,
-            or a non-finite effort or update; the weights are then unchanged.
-        ValueError
-            If g(z) does not have shape (n, m).
-
+        As `Controller.step`, with ``state`` z = (z1, z2) of plant (30) (2n,) and
+        ``reference`` (n, >= 3), row i z1d_i, z1d_i', z1d_i''; the effort (m,) is clipped into
+        the limits. Also refused (`NonFiniteInput`, the weights unchanged): g(z) not finite or
+        g g^T singular; a g(z) that is not (n, m) is a ValueError.
         """
         dt = check_dt(dt)
         n = self._n
