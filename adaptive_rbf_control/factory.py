@@ -30,8 +30,8 @@ import numpy as np
 from plant_sims.base import PlantModel
 from scipy import optimize
 
-__all__ = ['controller_gains', 'controller_input', 'Law', 'make_controller', 'make_reference',
-           'operating_point', 'register', 'REGISTRY']
+__all__ = ['controller_gains', 'controller_input', 'Law', 'law_of', 'make_controller',
+           'make_reference', 'operating_point', 'register', 'REGISTRY']
 
 
 @dataclass(frozen=True)

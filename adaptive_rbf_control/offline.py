@@ -15,12 +15,32 @@ simulator), so an offline run and a lockstep run over DDS give the same numbers.
 
 from dataclasses import dataclass, field
 import math
-from typing import Callable, Optional, Sequence
+from typing import Callable, NamedTuple, Optional, Sequence
 
 from adaptive_rbf_control import factory, metrics, timebase
 from adaptive_rbf_control.config import Scenario
+from adaptive_rbf_control.laws import Controller
 import numpy as np
-from plant_sims import make_plant, make_simulator
+from plant_sims import make_plant, make_simulator, PlantModel, Simulator
+
+
+class Loop(NamedTuple):
+    """The objects of a scenario's loop, as the nodes build them (see `build_loop`)."""
+
+    plant: PlantModel
+    controller: Controller
+    controller_input: Callable[[np.ndarray], np.ndarray]
+    reference: object
+    simulator: Simulator
+
+
+def build_loop(scenario: Scenario) -> Loop:
+    """Return the plant, controller, its input map, reference and simulator of ``scenario``."""
+    plant = make_plant(scenario.plant)
+    return Loop(plant, factory.make_controller(scenario.controller, plant),
+                factory.controller_input(scenario.controller, plant),
+                factory.make_reference(scenario.reference, plant),
+                make_simulator(scenario.simulator, plant))
 
 
 @dataclass
@@ -88,11 +108,7 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
         or the plant leaves its valid region.
 
     """
-    plant = make_plant(scenario.plant)
-    controller = factory.make_controller(scenario.controller, plant)
-    controller_input = factory.controller_input(scenario.controller, plant)
-    reference = factory.make_reference(scenario.reference, plant)
-    simulator = make_simulator(scenario.simulator, plant)
+    plant, controller, controller_input, reference, simulator = build_loop(scenario)
     nominal_ns = timebase.period_ns(scenario.controller['rate_hz'])
     for name, section in ((scenario.simulator_name, scenario.simulator),
                           ('reference', scenario.reference)):

@@ -8,8 +8,9 @@ from adaptive_rbf_control.baselines import LQRGains, PIDGains
 from adaptive_rbf_control.config import ConfigError, load_scenario, scenario_dir
 from adaptive_rbf_control.laws import (Controller, Theorem1Gains, Theorem2Gains,
                                        Theorem3Gains)
+from adaptive_rbf_control.offline import build_loop
 import numpy as np
-from plant_sims import make_plant, make_simulator
+from plant_sims import make_plant
 import pytest
 
 #: A scenario of each law.
@@ -40,12 +41,9 @@ MISFITS = {
 def _loop(law: str):
     """Return (controller, plant, state, reference) of the law's scenario at t = 0."""
     scenario = load_scenario(scenario_dir() / ('%s.yaml' % SCENARIOS[law]))
-    plant = make_plant(scenario.plant)
-    controller = factory.make_controller(scenario.controller, plant)
-    as_input = factory.controller_input(scenario.controller, plant)
-    state = as_input(make_simulator(scenario.simulator, plant).state)
-    reference = factory.make_reference(scenario.reference, plant).sample(0.0).copy()
-    return controller, scenario, state, reference
+    loop = build_loop(scenario)
+    state = loop.controller_input(loop.simulator.state)
+    return loop.controller, scenario, state, loop.reference.sample(0.0).copy()
 
 
 def _steps(controller, state, reference, count: int = 3) -> list:
