@@ -29,7 +29,7 @@ setup(
             'reference = adaptive_rbf_control.nodes.reference:main',
             'recorder = adaptive_rbf_control.nodes.recorder:main',
             'scenario = adaptive_rbf_control.scenario:main',
-            'replay = adaptive_rbf_control.replay:main',
+            'replay = adaptive_rbf_control.replay.cli:main',
             'paper = adaptive_rbf_control.paper:main',
             'siso_sim = plant_sims.sim_node:siso_main',
             'mems_sim = plant_sims.sim_node:mems_main',

@@ -22,9 +22,11 @@ import subprocess
 import sys
 from typing import List, Optional, Sequence
 
-from adaptive_rbf_control import figures, metrics, replay
+from adaptive_rbf_control import figures, metrics
 from adaptive_rbf_control.config import ConfigError, load_scenario, scenario_files
 from adaptive_rbf_control.offline import run_offline, RunResult, summarise
+from adaptive_rbf_control.replay.analyze import to_run_result
+from adaptive_rbf_control.replay.load import load as load_recording
 
 
 def format_table(rows: Sequence[dict]) -> str:
@@ -93,7 +95,7 @@ def run_recorded(path: Path, out: Path, duration_s: float, label: str) -> RunRes
     if done.returncode != 0:
         raise ValueError('%s: the scenario run failed (exit %d):\n%s' % (
             path, done.returncode, done.stdout[-2000:]))
-    return replay.to_run_result(replay.load(recording))
+    return to_run_result(load_recording(recording))
 
 
 def run_all(paths: Sequence[Path], out: Path, duration_s: Optional[float] = None,

@@ -13,12 +13,12 @@ CORE = ('adaptive_rbf_control.rbf', 'adaptive_rbf_control.filtered_error',
         'adaptive_rbf_control.references', 'adaptive_rbf_control.metrics',
         'adaptive_rbf_control.parameters', 'adaptive_rbf_control.config',
         'adaptive_rbf_control.factory', 'adaptive_rbf_control.offline',
-        'adaptive_rbf_control.guards', 'adaptive_rbf_control.recording',
-        'adaptive_rbf_control.figures', 'adaptive_rbf_control.paper',
-        'adaptive_rbf_control.replay', 'adaptive_rbf_control.cdr',
-        'adaptive_rbf_control.choices', 'plant_sims', 'plant_sims.build',
-        'plant_sims.integrator', 'plant_sims.disturbances', 'plant_sims.benchmark',
-        'plant_sims.mems', 'plant_sims.two_link')
+        'adaptive_rbf_control.guards', 'adaptive_rbf_control.recording.writer',
+        'adaptive_rbf_control.recording.reader', 'adaptive_rbf_control.figures',
+        'adaptive_rbf_control.paper', 'adaptive_rbf_control.replay.cli',
+        'adaptive_rbf_control.cdr', 'adaptive_rbf_control.choices', 'plant_sims',
+        'plant_sims.build', 'plant_sims.integrator', 'plant_sims.disturbances',
+        'plant_sims.benchmark', 'plant_sims.mems', 'plant_sims.two_link')
 
 
 @pytest.mark.parametrize('module', CORE)

@@ -21,10 +21,11 @@ import subprocess
 import sys
 import time
 
-from adaptive_rbf_control import factory, guards, parameters, recording
+from adaptive_rbf_control import factory, guards, parameters
 from adaptive_rbf_control.config import check_parameter_files, ConfigError, load_scenario
 from adaptive_rbf_control.laws.common import NonFiniteInput
 from adaptive_rbf_control.offline import run_offline
+from adaptive_rbf_control.recording import reader as recording_reader, writer as recording_writer
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 from plant_sims import make_plant, make_simulator
@@ -205,10 +206,10 @@ def test_guards_say_what_is_wrong():
 def test_recorder_table_defaults_are_the_writer_defaults():
     """parameters.RECORDER repeats the writer's defaults; they must not drift apart."""
     values = parameters.defaults(parameters.RECORDER)
-    assert values['chunk_size'] == recording.DEFAULT_CHUNK_SIZE
-    assert values['chunk_duration_s'] == recording.DEFAULT_CHUNK_DURATION_S
+    assert values['chunk_size'] == recording_writer.DEFAULT_CHUNK_SIZE
+    assert values['chunk_duration_s'] == recording_writer.DEFAULT_CHUNK_DURATION_S
     spec = next(s for s in parameters.RECORDER if s.name == 'chunk_size')
-    assert spec.low == recording.MIN_CHUNK_SIZE
+    assert spec.low == recording_writer.MIN_CHUNK_SIZE
 
 
 @pytest.mark.parametrize('text, message', [
@@ -984,7 +985,7 @@ def test_sigterm_stops_the_scenario_runner_with_everything_closed(
     probe.spin_until(lambda: probe.messages('effort', stopped)
                      and list(probe.messages('effort', stopped)[-1].effort) == [0.0],
                      'the final safe effort', 5.0)
-    reader = recording.RecordingReader(output)
+    reader = recording_reader.RecordingReader(output)
     efforts = [m for m in reader.messages() if m.topic == '/effort']
     assert reader.complete, 'the recording was not closed'
     assert list(deserialize_message(efforts[-1].data, JointState).effort) == [0.0]
@@ -1060,7 +1061,7 @@ def test_a_disk_filling_up_stops_the_recorder_with_what_it_wrote_readable(
     assert len(errors) == 1 and 'No space left on device' in errors[0], log
     assert str(small / 'run.mcap') in errors[0], errors
     from rclpy.serialization import deserialize_message
-    reader = recording.RecordingReader(kept)
+    reader = recording_reader.RecordingReader(kept)
     got = [deserialize_message(m.data, JointState).position[0] for m in reader.messages()
            if m.topic == '/state']
     # What DDS delivered before the disk filled, in order (the first few may precede the

@@ -15,10 +15,12 @@ import subprocess
 import sys
 import time
 
-from adaptive_rbf_control import recording
-from adaptive_rbf_control.recording import (
-    DEFINITION_SEPARATOR, MessageDefinitions, QosProfile, RecordingError, RecordingReader,
-    RecordingWriter)
+from adaptive_rbf_control.recording import durable, metadata, qos
+from adaptive_rbf_control.recording.definitions import (
+    DEFINITION_SEPARATOR, MessageDefinitions, msg_dependencies)
+from adaptive_rbf_control.recording.qos import QosProfile
+from adaptive_rbf_control.recording.reader import RecordingReader
+from adaptive_rbf_control.recording.writer import RecordingError, RecordingWriter
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
@@ -229,7 +231,7 @@ def test_a_full_disk_while_recording_is_a_clear_error(tmp_path, monkeypatch):
 
     def no_space(fd, data):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-    monkeypatch.setattr(recording.os, 'write', no_space)
+    monkeypatch.setattr(durable.os, 'write', no_space)
     with pytest.raises(RecordingError) as caught:
         for i in range(100):
             writer.write('/state', joint_state(i), log_time_ns=i)
@@ -252,10 +254,10 @@ def test_options_are_checked():
 def test_qos_yaml_and_dependencies():
     profiles = [QosProfile(), QosProfile(history='keep_all', depth=0, durability='transient_local',
                                          deadline_ns=1_500_000_000)]
-    text = recording.qos_profiles_to_yaml(profiles)
-    assert recording.qos_profiles_from_yaml(text) == profiles
+    text = qos.qos_profiles_to_yaml(profiles)
+    assert qos.qos_profiles_from_yaml(text) == profiles
     assert yaml.safe_load(text)[1]['deadline'] == {'sec': 1, 'nsec': 500_000_000}
-    deps = recording.msg_dependencies(
+    deps = msg_dependencies(
         '# a comment Foo bar\nHeader h\nstd_msgs/String[] s\nuint8 K=1\nstring<=5 n\n'
         'Point[<=3] p\n', 'geometry_msgs')
     assert deps == ['geometry_msgs/Header', 'geometry_msgs/Point', 'std_msgs/String']
@@ -268,11 +270,11 @@ def test_qos_yaml_and_dependencies():
 def test_parameter_records_round_trip():
     values = {'kv': 20.0, 'rbf.neurons': 30, 'lambda': [15.0, 2.0], 'law': 'theorem2',
               'rbf.normalised': False}
-    data = recording.parameters_record('/controller', values, 42)
+    data = metadata.parameters_record('/controller', values, 42)
     assert set(data) == {'node', 'log_time_ns', 'params_file'}
     assert yaml.safe_load(data['params_file'])['/controller']['ros__parameters']['rbf'] == {
         'neurons': 30, 'normalised': False}
-    assert recording.parse_parameters_record(data) == ('/controller', 42, values)
+    assert metadata.parse_parameters_record(data) == ('/controller', 42, values)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -367,7 +369,7 @@ def test_recorder_finishes_the_file_on_a_signal(tmp_path, ros_env, rclpy_context
                        for p in decoded.changed_parameters]
         assert received == loop.sent
         assert ('/loop', 'kv', 25.0) in events
-        parameters = [recording.parse_parameters_record(m.metadata)
+        parameters = [metadata.parse_parameters_record(m.metadata)
                       for m in reader.iter_metadata() if m.name == 'parameters']
         by_node = {node: values for node, _, values in parameters}
         assert by_node['/loop']['kv'] == 20.0 and by_node['/loop']['rbf.neurons'] == 30

@@ -15,8 +15,13 @@ import subprocess
 import sys
 import time
 
-from adaptive_rbf_control import replay
-from adaptive_rbf_control.recording import parameters_record, QosProfile, RecordingWriter
+from adaptive_rbf_control import cdr
+from adaptive_rbf_control.recording.metadata import parameters_record
+from adaptive_rbf_control.recording.qos import QosProfile
+from adaptive_rbf_control.recording.writer import RecordingWriter
+from adaptive_rbf_control.replay import cli as replay, load as replay_load
+from adaptive_rbf_control.replay.analyze import analyze
+from adaptive_rbf_control.replay.load import load
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType
@@ -120,7 +125,7 @@ def runs(tmp_path_factory):
 
 
 def test_metrics_of_a_run_with_known_answers(runs):
-    report = replay.analyze(replay.load(runs[0]), window=(0.0, STEP_AT_S))
+    report = analyze(load(runs[0]), window=(0.0, STEP_AT_S))
     assert report['ticks'] == DURATION_S * RATE_HZ and report['outputs'] == ['x']
     assert report['error']['rms_window'][0] == pytest.approx(0.1 / math.sqrt(2), rel=1e-9)
     assert report['error']['peak_window'][0] == pytest.approx(0.1, rel=1e-6)
@@ -148,7 +153,7 @@ def test_metrics_of_a_run_with_known_answers(runs):
     (change,) = report['parameter_changes']
     assert change == {'t': pytest.approx(6.0, abs=1e-5), 'node': '/controller', 'name': 'kv',
                       'value': 25.0, 'previous': 20.0}
-    wider = replay.analyze(replay.load(runs[0]), band=0.02)
+    wider = analyze(load(runs[0]), band=0.02)
     assert wider['disturbances'][0]['settling_time_s'] == pytest.approx(
         DECAY_S * math.log(STEP / 0.02), abs=1e-3)
 
@@ -157,7 +162,7 @@ def test_references_of_several_points_are_read_point_by_point(runs, tmp_path):
     """A message of several samples gives a row per point, at stamp + time_from_start."""
     chunked = tmp_path / 'chunked.mcap'
     write_run(chunked, chunk=10)
-    one, several = (replay.load(path).series['reference'] for path in (runs[0], chunked))
+    one, several = (load(path).series['reference'] for path in (runs[0], chunked))
     assert len(several.t) == len(one.t) == DURATION_S * RATE_HZ
     assert np.array_equal(several.t, one.t)
     assert several.values.keys() == one.values.keys()
@@ -168,8 +173,8 @@ def test_references_of_several_points_are_read_point_by_point(runs, tmp_path):
     for j in range(3):
         message.points.append(reference_point(5 + j))
         message.points[-1].time_from_start.nanosec = j * 1_000_000
-    read = replay._read_joint_trajectory(serialize_message(message), {})
-    decoded = replay._from_decoded('reference', message)
+    read = replay_load.trajectory_rows(cdr.joint_trajectory(serialize_message(message)))
+    decoded = replay_load._from_decoded('reference', message)
     assert [row[0] for row in read] == [row[0] for row in decoded]
     assert [row[0] for row in read] == pytest.approx([0.005, 0.006, 0.007], abs=1e-12)
     for (_, names, arrays), (_, decoded_names, decoded_arrays) in zip(read, decoded):

@@ -37,75 +37,21 @@ from typing import Dict, List, Optional, Tuple
 
 from adaptive_rbf_control import parameters, ros_common
 from adaptive_rbf_control.config import check_parameter_files, ConfigError
-from adaptive_rbf_control.recording import (
-    PARAMETERS_METADATA_NAME, parameters_record, QosProfile, RecordingError, RecordingWriter)
-from rcl_interfaces.msg import ParameterType
+from adaptive_rbf_control.recording.definitions import message_class
+from adaptive_rbf_control.recording.metadata import (
+    parameter_value, PARAMETERS_METADATA_NAME, parameters_record)
+from adaptive_rbf_control.recording.qos import adapted_request, QosProfile, to_rclpy
+from adaptive_rbf_control.recording.writer import RecordingError, RecordingWriter
 from rcl_interfaces.srv import GetParameters, ListParameters
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 DEFAULT_TOPICS = parameters.defaults(parameters.RECORDER)['topics']
 GRAPH_PERIOD_S = 0.1
 # After a stop signal, keep taking what DDS has already delivered for this long.
 DRAIN_S = 0.25
-
-
-def offered_profile(qos: QoSProfile) -> QosProfile:
-    """Convert an rclpy QoS profile (as the graph reports a publisher's) to the record form."""
-    return QosProfile(
-        history=qos.history.name.lower(), depth=int(qos.depth),
-        reliability=qos.reliability.name.lower(), durability=qos.durability.name.lower(),
-        deadline_ns=int(qos.deadline.nanoseconds), lifespan_ns=int(qos.lifespan.nanoseconds),
-        liveliness=qos.liveliness.name.lower(),
-        liveliness_lease_duration_ns=int(qos.liveliness_lease_duration.nanoseconds),
-        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
-
-
-def subscription_qos(offers: List[QoSProfile], depth: int) -> QoSProfile:
-    """Return a QoS that matches every offer: rosbag2's adapt_request_to_offers."""
-    reliable = bool(offers) and all(
-        q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
-    transient = bool(offers) and all(
-        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
-
-
-def parameter_value(value) -> object:
-    """Return the Python value of an ``rcl_interfaces/msg/ParameterValue``."""
-    kind = value.type
-    if kind == ParameterType.PARAMETER_BOOL:
-        return bool(value.bool_value)
-    if kind == ParameterType.PARAMETER_INTEGER:
-        return int(value.integer_value)
-    if kind == ParameterType.PARAMETER_DOUBLE:
-        return float(value.double_value)
-    if kind == ParameterType.PARAMETER_STRING:
-        return str(value.string_value)
-    if kind == ParameterType.PARAMETER_BYTE_ARRAY:
-        return [int.from_bytes(b, 'little') if isinstance(b, bytes) else int(b)
-                for b in value.byte_array_value]
-    if kind == ParameterType.PARAMETER_BOOL_ARRAY:
-        return [bool(v) for v in value.bool_array_value]
-    if kind == ParameterType.PARAMETER_INTEGER_ARRAY:
-        return [int(v) for v in value.integer_array_value]
-    if kind == ParameterType.PARAMETER_DOUBLE_ARRAY:
-        return [float(v) for v in value.double_array_value]
-    if kind == ParameterType.PARAMETER_STRING_ARRAY:
-        return [str(v) for v in value.string_array_value]
-    return None
-
-
-def _type_class(type_name: str):
-    """Import the Python class of ``pkg/msg/Type``."""
-    package, kind, name = type_name.split('/')
-    module = __import__('%s.%s' % (package, kind), fromlist=[name])
-    return getattr(module, name)
 
 
 class _ParameterSnapshot:
@@ -261,7 +207,7 @@ class Recorder(Node):
 
     def _subscribe(self, topic: str, type_names: List[str]) -> None:
         infos = self.get_publishers_info_by_topic(topic)
-        offers = [info.qos_profile for info in infos]
+        offers = [QosProfile.from_rclpy(info.qos_profile) for info in infos]
         if not offers:
             return
         if len(type_names) > 1:
@@ -271,9 +217,8 @@ class Recorder(Node):
         type_hash = next((str(i.topic_type_hash) for i in infos
                           if str(i.topic_type_hash).startswith('RIHS')), '')
         try:
-            message_type = _type_class(type_name)
-            self._writer.add_topic(topic, type_name, [offered_profile(q) for q in offers],
-                                   type_hash=type_hash)
+            message_type = message_class(type_name)
+            self._writer.add_topic(topic, type_name, offers, type_hash=type_hash)
         except RecordingError as error:
             self._fail(error)
             return
@@ -283,7 +228,7 @@ class Recorder(Node):
             return
         self._recorded[topic] = self.create_subscription(
             message_type, topic, partial(self._on_message, topic),
-            subscription_qos(offers, self._qos_depth), raw=True)
+            to_rclpy(adapted_request(offers, self._qos_depth)), raw=True)
         self.get_logger().info('recording %s [%s]' % (topic, type_name))
 
     def _poll_nodes(self) -> None:
