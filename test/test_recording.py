@@ -277,6 +277,56 @@ def test_parameter_records_round_trip():
     assert metadata.parse_parameters_record(data) == ('/controller', 42, values)
 
 
+@pytest.mark.parametrize('offers, reliability, durability', [
+    ([], 'best_effort', 'volatile'),
+    ([QosProfile()], 'reliable', 'volatile'),
+    ([QosProfile(), QosProfile(reliability='best_effort')], 'best_effort', 'volatile'),
+    ([QosProfile(durability='transient_local')] * 2, 'reliable', 'transient_local'),
+    ([QosProfile(durability='transient_local'), QosProfile()], 'reliable', 'volatile'),
+])
+def test_the_recorder_asks_for_what_every_publisher_offers(offers, reliability, durability):
+    """rosbag2's adapt_request_to_offers, and the rclpy profile the node subscribes with."""
+    request = qos.adapted_request(offers, depth=7)
+    assert (request.history, request.depth) == ('keep_last', 7)
+    assert (request.reliability, request.durability) == (reliability, durability)
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+    profile = qos.to_rclpy(request)
+    assert profile.history == HistoryPolicy.KEEP_LAST and profile.depth == 7
+    assert profile.reliability == ReliabilityPolicy[reliability.upper()]
+    assert profile.durability == DurabilityPolicy[durability.upper()]
+    back = qos.QosProfile.from_rclpy(profile)
+    assert (back.history, back.depth, back.reliability, back.durability) == (
+        'keep_last', 7, reliability, durability)
+    played = qos.playback_profile(offers)
+    every_best_effort = bool(offers) and all(o.reliability == 'best_effort' for o in offers)
+    assert played.reliability == ('best_effort' if every_best_effort else 'reliable')
+    assert (played.durability, played.depth) == (durability, 1000)
+
+
+@pytest.mark.parametrize('kind, field, value, expected', [
+    (1, 'bool_value', True, True), (2, 'integer_value', 3, 3), (3, 'double_value', 2.5, 2.5),
+    (4, 'string_value', 'tanh', 'tanh'), (5, 'byte_array_value', [b'\x01', b'\x02'], [1, 2]),
+    (6, 'bool_array_value', [True, False], [True, False]),
+    (7, 'integer_array_value', [1, 2], [1, 2]), (8, 'double_array_value', [1.5], [1.5]),
+    (9, 'string_array_value', ['a', 'b'], ['a', 'b']), (0, 'bool_value', False, None),
+])
+def test_parameter_values_of_the_services_and_of_parameter_events(kind, field, value, expected):
+    """The recorder (rclpy messages) and replay (mcap_ros2's decoded ones) read them alike."""
+    from rcl_interfaces.msg import ParameterValue
+    message = ParameterValue(type=kind)
+    setattr(message, field, value)
+    assert metadata.parameter_value(message) == expected
+    decoded = DecoderFactory().decoder_for('cdr', schema_of('rcl_interfaces/msg/ParameterValue'))
+    assert metadata.parameter_value(decoded(serialize_message(message))) == expected
+
+
+def schema_of(type_name: str):
+    """Return an mcap Schema of ``type_name`` as the writer stores it."""
+    from mcap.records import Schema
+    return Schema(id=1, name=type_name, encoding='ros2msg',
+                  data=MessageDefinitions().full_text(type_name).encode())
+
+
 # ---------------------------------------------------------------------------------------------
 # A real recorder process.
 

@@ -1,31 +1,16 @@
 """
 The ``recorder`` node: the control loop's topics and configuration into one MCAP file.
 
-The file follows rosbag2's MCAP layout (see :mod:`adaptive_rbf_control.recording`), so
-``ros2 bag info``, ``ros2 bag play`` and Foxglove open it. What is recorded:
+::
 
-- the topics of ``topics`` (relative names resolve in the recorder's namespace, like the loop's
-  own), as the serialized bytes received (``raw=True``: nothing is decoded or re-encoded).
-  Each is subscribed as soon as it has a publisher, its type taken from the graph and its QoS
-  adapted to the publishers' offers (reliable / transient local only when every publisher
-  offers it, as rosbag2 does), with a keep-last depth of ``qos_depth``. A topic without a
-  publisher after ``discovery_timeout_s`` is reported once and still picked up when one
-  appears;
-- ``/parameter_events``, so every parameter change of the run (``ros2 param set``) is in the
-  log with its time;
-- one ``parameters`` metadata record per node of the run: every parameter and its value when
-  the node was first seen, read with the node's standard ``list_parameters`` and
-  ``get_parameters`` services (what ``ros2 param dump`` does). The recorder's own parameters
-  are written the same way.
+    ros2 run adaptive_rbf_control recorder --ros-args -p output:=run.mcap
 
-SIGINT and SIGTERM finish the file and exit 0: the recorder takes what DDS has already
-delivered for another 0.25 s, then writes the last chunk, the rosbag2 metadata and the summary.
-After a SIGKILL, everything but the open chunk is readable: at most ``chunk_size`` bytes of
-messages (plus one) and at most ``chunk_duration_s`` + 0.1 s of them are lost.
-
-Times: a message's log time is the recorder's ROS clock when it arrived (system time, or
-``/clock`` with ``use_sim_time``), its publish time the same, since rclpy's EventsExecutor
-(7.1.6) fails on subscriptions that ask for the message info.
+The file is rosbag2's MCAP layout (:mod:`adaptive_rbf_control.recording`). It holds the topics
+of ``topics`` as the bytes received (each subscribed once it has a publisher, with a QoS that
+matches every offer), ``/parameter_events``, and a ``parameters`` record of every node of the
+run, read with its ``list_parameters`` / ``get_parameters`` services. SIGINT and SIGTERM finish
+the file and exit 0; after a SIGKILL all but the open chunk is readable. The design:
+``docs/DESIGN.md``, "Recording and replay".
 """
 
 from datetime import datetime

@@ -29,8 +29,7 @@ from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Sche
 from mcap.stream_reader import StreamReader
 
 
-@dataclass(frozen=True)
-class RecordedMessage:
+class RecordedMessage(NamedTuple):
     """One message as stored: the channel's topic and type, the times and the CDR bytes."""
 
     topic: str
@@ -172,12 +171,9 @@ class RecordingReader:
                 if channel is None or (wanted is not None and channel.topic not in wanted):
                     continue
                 schema = self.schemas.get(channel.schema_id)
-                yield RecordedMessage(topic=channel.topic,
-                                      type_name=schema.name if schema is not None else '',
-                                      log_time_ns=record.log_time,
-                                      publish_time_ns=record.publish_time,
-                                      sequence=record.sequence, data=record.data,
-                                      channel_id=record.channel_id)
+                yield RecordedMessage(channel.topic, schema.name if schema is not None else '',
+                                      record.log_time, record.publish_time, record.sequence,
+                                      record.data, record.channel_id)
             else:
                 self._note(record, metadata)
         # Only a pass that reached the end knows every metadata record.

@@ -161,13 +161,6 @@ def _from_decoded(role: str, message):
         name: tuple(getattr(message, name)) for name in JOINT_STATE_FIELDS}
 
 
-def _read(role: str, data: bytes) -> list:
-    """Return the rows of one message of ``role`` read with the codec (CdrError if not)."""
-    if role == 'reference':
-        return trajectory_rows(cdr.joint_trajectory(data))
-    return [joint_state_row(cdr.joint_state(data))]
-
-
 def load(path) -> LoadedRun:
     """
     Read a recording (complete or cut short) into arrays and parameters.
@@ -194,8 +187,12 @@ def load(path) -> LoadedRun:
         role = roles.get(message.topic)
         if role is not None:
             try:
-                rows[role].extend((message.log_time_ns, row)
-                                  for row in _read(role, message.data))
+                if role == 'reference':
+                    rows[role].extend((message.log_time_ns, row) for row in
+                                      trajectory_rows(cdr.joint_trajectory(message.data)))
+                else:
+                    rows[role].append((message.log_time_ns,
+                                       joint_state_row(cdr.joint_state(message.data))))
                 continue
             except cdr.CdrError:
                 pass  # decode it from its schema below (which says what is wrong with it)
