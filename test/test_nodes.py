@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from waiting import stamp_ns, stamped_after
 
 pytestmark = pytest.mark.ros
 
@@ -221,10 +222,14 @@ def test_live_retuning_checks_and_reset(node_processes, probe):
     before = probe.latest('weight_norm_f')
     response = probe.call(Trigger, '/controller/reset_adaptation', Trigger.Request())
     assert response.success, response.message
-    count = len(probe.internals)
-    probe.spin_until(lambda: len(probe.internals) > count + 100, 'ticks after the reset')
+    # A state stamped after the answer was published after the reset was asked for, so its
+    # tick is computed from the initial weights on (the probe's queue may still hold ticks
+    # from before the reset: a count of ticks from here is no window after it).
+    reset_ns = time.time_ns()
+    probe.spin_until(lambda: len(stamped_after(probe.internals, reset_ns)) >= 100,
+                     '100 ticks stamped after the reset')
     after = min(m.position[list(m.name).index('weight_norm_f')]
-                for m in probe.internals[count:])
+                for m in stamped_after(probe.internals, reset_ns)[:100])
     assert after < 0.1 * before, (before, after)
 
 
@@ -277,10 +282,6 @@ def test_bad_configuration_is_one_line(node_processes, tmp_path):
         assert len(lines) == 1 and lines[0].startswith(expected), lines
 
 
-def _stamp_ns(msg) -> int:
-    return ros_common.to_ns(msg.header.stamp)
-
-
 def _stamped(msg, t_ns: int):
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, timebase.NS_PER_S)
     return msg
@@ -294,7 +295,7 @@ def _clock(t_ns: int) -> Clock:
 
 def _points(msg):
     """Return [(instant ns, [positions, velocities, accelerations])] of a reference message."""
-    return [(_stamp_ns(msg) + ros_common.to_ns(point.time_from_start),
+    return [(stamp_ns(msg) + ros_common.to_ns(point.time_from_start),
              [list(point.positions), list(point.velocities), list(point.accelerations)])
             for point in msg.points]
 
@@ -395,11 +396,11 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     probe.spin_until(lambda: len(received) >= count + 300, '300 samples after the effort')
     # Read within the first second, where t maps to y_d one to one.
     moving = [m for m in received[count:] if m.points[0].positions[0] != 0.0]
-    starts = {_stamp_ns(m) - _sine_t_ns(m) for m in moving[:200]}
+    starts = {stamp_ns(m) - _sine_t_ns(m) for m in moving[:200]}
     assert len(moving) >= 200 and max(starts) - min(starts) <= 1000, sorted(starts)
     start_ns = min(starts)
     assert sent_ns <= start_ns <= sent_ns + 0.5 * timebase.NS_PER_S, (start_ns - sent_ns)
-    assert all(m.points[0].positions[0] == 0.0 for m in received if _stamp_ns(m) < start_ns)
+    assert all(m.points[0].positions[0] == 0.0 for m in received if stamp_ns(m) < start_ns)
     probe.spin_until(lambda: not _subscribes(probe, '/effort', 'reference'),
                      'the effort subscription to go', 10.0)
     _assert_clean_exit(reference_node, reference_node.stop())
@@ -409,7 +410,7 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     free = node_processes('reference_free', *REFERENCE, '--ros-args', '-p',
                           'start_with_loop:=false')
     probe.spin_until(lambda: any(m.points[0].positions[0] != 0.0 for m in received
-                                 if _stamp_ns(m) > started_ns), 'y_d to move without an effort')
+                                 if stamp_ns(m) > started_ns), 'y_d to move without an effort')
     assert not _subscribes(probe, '/effort', 'reference')
     _assert_clean_exit(free, free.stop())
 
@@ -458,7 +459,7 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
                                               velocity=velocity), k * PERIOD_NS))
 
     def ticks(k):
-        return [m for m in probe.internals if _stamp_ns(m) == k * PERIOD_NS]
+        return [m for m in probe.internals if stamp_ns(m) == k * PERIOD_NS]
 
     def ticked(k):
         probe.spin_until(lambda: ticks(k), 'the tick of step %d' % k, 10.0)
@@ -486,19 +487,19 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
     # Step 4 sent again, as a lockstep simulator and the reference node do after 0.5 s.
     reference(4, 5)
     state(4)
-    probe.spin_until(lambda: sum(_stamp_ns(m) == 4 * PERIOD_NS for m in probe.efforts) == 2,
+    probe.spin_until(lambda: sum(stamp_ns(m) == 4 * PERIOD_NS for m in probe.efforts) == 2,
                      'the effort of step 4 sent again', 10.0)
     clock.publish(_clock(4 * PERIOD_NS))
     state(5)
     ticked(5)
     probe.spin_for(QUIET_S)
-    assert [_stamp_ns(m) for m in probe.internals] == [k * PERIOD_NS for k in range(6)]
+    assert [stamp_ns(m) for m in probe.internals] == [k * PERIOD_NS for k in range(6)]
     for message in probe.internals:
         values = dict(zip(message.name, message.position))
-        assert values['e'] == 0.0 and values['e_dot'] == 0.0, (_stamp_ns(message), values)
+        assert values['e'] == 0.0 and values['e_dot'] == 0.0, (stamp_ns(message), values)
         assert values['dt'] == 0.001 and values['rejected_messages'] == 0.0, values
         assert [values['effort_u']] == list(next(
-            m.effort for m in probe.efforts if _stamp_ns(m) == _stamp_ns(message)))
+            m.effort for m in probe.efforts if stamp_ns(m) == stamp_ns(message)))
     _assert_clean_exit(controller, controller.stop())
 
 
@@ -522,7 +523,7 @@ def test_lockstep_follows_a_simulator_restarted_from_zero(node_processes, probe)
     node_processes('siso_sim_2', *SIMULATOR, *lockstep)
     probe.spin_until(lambda: len(probe.internals) >= before + 300, '300 steps again')
     again = probe.internals[before:]
-    assert [_stamp_ns(m) for m in again[:300]] == [k * PERIOD_NS for k in range(300)]
+    assert [stamp_ns(m) for m in again[:300]] == [k * PERIOD_NS for k in range(300)]
     for message in again:
         values = dict(zip(message.name, message.position))
         assert values['dt'] == 0.001 and values['rejected_messages'] == 0.0, values
