@@ -28,6 +28,7 @@ from adaptive_rbf_control.offline import run_offline
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
+from waiting import stamp_ns, stamped_after
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
@@ -294,6 +295,12 @@ class Probe:
         """Tell whether the last ``count`` ticks after ``after`` kept |e| within ``band``."""
         rows = self.messages('internals', after)[-count:]
         return len(rows) == count and all(abs(self.internal(m, 'e')) < band for m in rows)
+
+    def trip_report(self, prefix: str):
+        """Return (diagnostics, status) of the first ERROR status of ``prefix``, or None."""
+        return next(((msg, status) for _, msg in self.seen['diagnostics']
+                     for status in msg.status
+                     if status.name.startswith(prefix) and _level(status) == 'ERROR'), None)
 
     def status(self, prefix: str, after: float = -math.inf):
         """Return the newest diagnostics status whose name starts with ``prefix``, or None."""
@@ -788,14 +795,23 @@ def test_safe_effort_hold_keeps_the_last_effort(node_processes, probe):
     probe.reference_pub.publish(_reference())
     effort_pub.publish(JointState(name=['u'], effort=[3.0]))
     for name in ('controller', 'siso_sim'):
-        probe.spin_until(lambda: _level(probe.status(name)) == 'ERROR', '%s to trip' % name)
-    probe.spin_for(0.5)  # the efforts of the tripped controller, after any backlog
+        probe.spin_until(lambda: probe.trip_report(name), '%s to trip' % name)
+    # The controller's efforts are one per tick it computed (its trip report counts them),
+    # then what it holds; the simulator's states stamped after its trip report were
+    # integrated after the trip. Wait for 100 of each after the trip, however far behind the
+    # probe's queues are.
+    computed = int(_value(probe.trip_report('controller')[1], 'ticks'))
+    tripped_ns = stamp_ns(probe.trip_report('siso_sim')[0])
+    probe.spin_until(lambda: len(probe.seen['effort']) >= computed + 100
+                     and len(stamped_after(states, tripped_ns)) >= 100,
+                     '100 efforts and 100 states after the trips', 10.0)
     efforts = [list(m.effort) for m in probe.messages('effort')]
-    held = efforts[-100:]
+    held = efforts[computed:]
     assert all(e == held[0] for e in held) and held[0] != [0.0], held[:3]
+    assert held[0] == efforts[computed - 1], 'not the last effort computed'
     assert len({e[0] for e in efforts}) > 1, 'the controller never computed'
     assert 'safe effort (hold)' in probe.status('controller').message
-    assert states and all(list(m.effort) == [3.0] for m in states[-100:])
+    assert all(list(m.effort) == [3.0] for m in stamped_after(states, tripped_ns))
     assert 'safe effort (hold)' in probe.status('siso_sim').message
 
 
