@@ -5,6 +5,7 @@ The across-hosts test runs it inside a network namespace, where the test process
 subscribe itself. Every 0.05 s it prints one line::
 
     {"t": <monotonic s>, "ticks": <internals received>, "max_abs_e": <over the last 200>,
+     "window_from": <stamp (epoch s) of the oldest of those 200>,
      "controller": {"level": .., "message": .., "state_timeouts": .., "trip_t": ..},
      "simulator": {"level": .., "message": .., "effort_timeouts": ..}}
 
@@ -38,6 +39,7 @@ class LoopWatch(Node):
         super().__init__('loop_watch')
         self.ticks = 0
         self.errors: List[float] = []
+        self.stamps: List[float] = []
         self.statuses: Dict[str, dict] = {'controller': {}, 'simulator': {}}
         self.trip_t: Optional[float] = None
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -47,7 +49,8 @@ class LoopWatch(Node):
     def _on_internals(self, msg: JointState) -> None:
         self.ticks += 1
         self.errors.append(abs(msg.position[list(msg.name).index('e')]))
-        del self.errors[:-WINDOW]
+        self.stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+        del self.errors[:-WINDOW], self.stamps[:-WINDOW]
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -69,6 +72,7 @@ class LoopWatch(Node):
         """Return the report of now."""
         return json.dumps({'t': time.monotonic(), 'ticks': self.ticks,
                            'max_abs_e': max(self.errors) if self.errors else math.inf,
+                           'window_from': self.stamps[0] if self.stamps else -math.inf,
                            **self.statuses})
 
 

@@ -28,7 +28,7 @@ from adaptive_rbf_control.offline import run_offline
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
-from waiting import stamp_ns, stamped_after
+from waiting import complete_lines, complete_text, stamp_ns, stamped_after
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
@@ -876,7 +876,8 @@ def _in_namespace(namespace: str, name: str, args, env: dict, directory: Path):
 
 
 def _last_report(path: Path) -> dict:
-    lines = path.read_text().splitlines()
+    """Return the newest complete report of loop_watch.py's output (it may be mid-line)."""
+    lines = complete_lines(path)
     return json.loads(lines[-1]) if lines else {}
 
 
@@ -933,27 +934,29 @@ def test_across_two_hosts_the_loop_survives_a_cut_link(ros_env, tmp_path, record
         wait_for(lambda r: r['ticks'] > 1000 and r['max_abs_e'] < 0.05,
                  'the loop to track across the link')
         assert hosts.bytes_through() - before > 100_000, 'DDS does not use the veth'
-        ticks = _last_report(report)['ticks']
-        trips = _last_report(report)['controller'].get('state_timeouts', 0)
-        sim_trips = _last_report(report)['simulator'].get('effort_timeouts', 0)
+        latest = _last_report(report)
+        ticks = latest['ticks']
+        trips = latest['controller'].get('state_timeouts', 0)
+        sim_trips = latest['simulator'].get('effort_timeouts', 0)
         hosts.link(up=False)
         cut, cut_epoch = time.monotonic(), time.time()
         time.sleep(1.0)  # the fault itself: the link is down for a second
         stale_ticks = _last_report(report)['ticks']
         hosts.link(up=True)
-        restored = time.monotonic()
+        restored, restored_epoch = time.monotonic(), time.time()
         tripped = wait_for(lambda r: r['controller'].get('state_timeouts', 0) > trips,
                            'the controller to trip', 5.0)['controller']['trip_t']
         wait_for(lambda r: r['simulator'].get('effort_timeouts', 0) > sim_trips,
                  "the simulator's watchdog report", 15.0)
-        wait_for(lambda r: r['ticks'] > ticks + 1000 and r['max_abs_e'] < 0.05,
-                 'the loop to track again', 30.0)
-        lines = [json.loads(line) for line in report.read_text().splitlines()]
+        # Tracking again: the window of errors all of ticks stamped after the link came back.
+        wait_for(lambda r: r['ticks'] > ticks + 1000 and r['window_from'] > restored_epoch
+                 and r['max_abs_e'] < 0.05, 'the loop to track again', 30.0)
+        lines = [json.loads(line) for line in complete_lines(report)]
         resumed = next(line['t'] for line in lines
                        if line['t'] > restored and line['ticks'] > stale_ticks)
-        sim_log = (tmp_path / 'siso_sim.err').read_text()
+        sim_log = complete_text(tmp_path / 'siso_sim.err')
         sim_tripped = _logged_at(sim_log, 'no effort for', cut_epoch) - cut_epoch
-        controller_log = (tmp_path / 'controller.err').read_text()
+        controller_log = complete_text(tmp_path / 'controller.err')
         assert _count(controller_log, 'no valid state for', cut_epoch,
                       cut_epoch + 1.0) == 1, controller_log
         assert 'valid state again' in controller_log and 'effort again' in sim_log
