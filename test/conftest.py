@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 import pytest
+from waiting import complete_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -90,12 +91,16 @@ class NodeProcess:
                                           stderr=err, stdin=subprocess.DEVNULL, cwd=ROOT)
 
     def stdout(self) -> str:
-        """Return what it printed so far."""
-        return self.stdout_path.read_text()
+        """Return what it printed so far: its complete lines while it runs."""
+        return self._written(self.stdout_path)
 
     def stderr(self) -> str:
-        """Return what it wrote to stderr so far."""
-        return self.stderr_path.read_text()
+        """Return what it wrote to stderr so far: its complete lines while it runs."""
+        return self._written(self.stderr_path)
+
+    def _written(self, path: Path) -> str:
+        # Checked before the read: a process that has exited has written all it will.
+        return path.read_text() if self.popen.poll() is not None else complete_text(path)
 
     def stop(self, signum: int = signal.SIGINT, timeout: float = 20.0) -> int:
         """Send ``signum`` (if it still runs) and return its exit status (killed on timeout)."""
