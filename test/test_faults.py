@@ -269,9 +269,19 @@ class Probe:
         """Return the messages of ``key`` that arrived after the monotonic time ``after``."""
         return [msg for at, msg in self.seen[key] if at > after]
 
+    def first(self, key: str, condition, after: float = -math.inf):
+        """Return (arrival, message) of the first message of ``key`` after ``after`` that fits."""
+        return next(((at, msg) for at, msg in self.seen[key] if at > after and condition(msg)),
+                    None)
+
     def first_at(self, key: str, condition, after: float = -math.inf):
         """Return the arrival time of the first message of ``key`` after ``after`` that fits."""
-        return next((at for at, msg in self.seen[key] if at > after and condition(msg)), None)
+        found = self.first(key, condition, after)
+        return None if found is None else found[0]
+
+    def stamped(self, key: str, after_ns: int) -> list:
+        """Return the messages of ``key`` stamped after ``after_ns``, in arrival order."""
+        return stamped_after((msg for _, msg in self.seen[key]), after_ns)
 
     def spin_until(self, condition, what: str, timeout_s: float = STARTUP_S) -> None:
         """Spin until ``condition()`` holds; fail after ``timeout_s``."""
@@ -291,9 +301,9 @@ class Probe:
         """Return one internal of an internals message."""
         return msg.position[list(msg.name).index(name)]
 
-    def tracking(self, count: int = 200, band: float = 0.05, after: float = -math.inf) -> bool:
-        """Tell whether the last ``count`` ticks after ``after`` kept |e| within ``band``."""
-        rows = self.messages('internals', after)[-count:]
+    def tracking(self, count: int = 200, band: float = 0.05, after_ns: int = -1) -> bool:
+        """Tell whether the last ``count`` ticks stamped after ``after_ns`` kept |e| < ``band``."""
+        rows = self.stamped('internals', after_ns)[-count:]
         return len(rows) == count and all(abs(self.internal(m, 'e')) < band for m in rows)
 
     def trip_report(self, prefix: str):
@@ -673,9 +683,16 @@ def test_simulator_killed_and_restarted_the_controller_recovers(
     probe.spin_until(probe.tracking, 'Example 1 to track (|e| < 0.05 for 200 ticks)')
     simulator.popen.kill()
     killed, killed_epoch = time.monotonic(), time.time()
-    probe.spin_until(lambda: probe.first_at('effort', _effort_is(0.0), killed) is not None,
-                     'the safe effort', 5.0)
-    safe_at = probe.first_at('effort', _effort_is(0.0), killed)
+
+    def safe_effort():
+        # The efforts of the outage carry the stamp of the last state the controller had (the
+        # newest: stamps never go back), first those computed from it, then the safe effort.
+        # Arrival after the kill does not tell: a backlog can hold efforts from before it, a
+        # safe one too if the watchdog tripped on a stall of the loaded machine.
+        newest = stamp_ns(probe.seen['effort'][-1][1])
+        return probe.first('effort', lambda m: stamp_ns(m) == newest and _effort_is(0.0)(m))
+
+    probe.spin_until(safe_effort, 'the safe effort', 5.0)
     probe.spin_until(lambda: _level(probe.status('controller', killed)) == 'ERROR',
                      'ERROR on /diagnostics', 5.0)
     status = probe.status('controller', killed)
@@ -683,16 +700,20 @@ def test_simulator_killed_and_restarted_the_controller_recovers(
     # Frozen: once what was computed before the trip has come in, no internals come at all.
     probe.spin_until(lambda: time.monotonic() - probe.seen['internals'][-1][0] > 0.5,
                      'the internals to stop (nothing computed while stale)', 5.0)
-    assert all(list(m.effort) == [0.0] for m in probe.messages('effort', safe_at))
+    safe_at, _ = safe_effort()
+    after = [(stamp_ns(m), list(m.effort)) for m in probe.messages('effort', safe_at)]
+    assert all(effort == [0.0] for _, effort in after), [a for a in after if a[1] != [0.0]][:5]
 
-    restarted, restarted_epoch = time.monotonic(), time.time()
+    restarted, restarted_ns = time.monotonic(), time.time_ns()
+    restarted_epoch = restarted_ns / 1e9
     node_processes('siso_sim_2', *SIMULATOR, 'siso_sim', '--ros-args', '--params-file',
                    str(EXAMPLE1), '-p', 'lockstep:=false')
-    probe.spin_until(lambda: probe.messages('internals', restarted), 'ticks again')
-    resumed = probe.messages('internals', restarted)[0]
+    # The new simulator's states, and so the ticks computed from them, are stamped after now.
+    probe.spin_until(lambda: probe.stamped('internals', restarted_ns), 'ticks again')
+    resumed = probe.stamped('internals', restarted_ns)[0]
     assert probe.internal(resumed, 'dt') == 0.001, 'the first tick after the outage'
-    ticking = probe.first_at('internals', lambda msg: True, restarted) - restarted
-    probe.spin_until(lambda: probe.tracking(after=restarted), 'tracking again')
+    ticking = probe.first_at('internals', lambda msg: stamp_ns(msg) > restarted_ns) - restarted
+    probe.spin_until(lambda: probe.tracking(after_ns=restarted_ns), 'tracking again')
     tracking = time.monotonic() - restarted
     assert controller.popen.poll() is None, 'the controller restarted'
     log = controller.stderr()
@@ -718,23 +739,34 @@ def test_controller_killed_the_simulator_applies_zero(node_processes, probe, rec
     probe.spin_until(lambda: probe.seen['state'] and list(probe.seen['state'][-1][1].effort)
                      != [0.0], 'states under control', 10.0)
     controller.popen.kill()
-    killed, killed_epoch = time.monotonic(), time.time()
-    probe.spin_until(lambda: probe.first_at('state', _effort_is(0.0), killed) is not None,
+    killed, killed_ns = time.monotonic(), time.time_ns()
+    killed_epoch = killed_ns / 1e9
+
+    def zero_effort(msg) -> bool:
+        # Of a period after the kill: arrival does not tell (a backlog can hold states from
+        # before it, with zero effort too if the watchdog tripped on a stall of the machine).
+        return stamp_ns(msg) > killed_ns and _effort_is(0.0)(msg)
+
+    probe.spin_until(lambda: probe.first('state', zero_effort),
                      'a state integrated with zero effort', 5.0)
-    zero_at = probe.first_at('state', _effort_is(0.0), killed)
+    zero_at, zero = probe.first('state', zero_effort)
     probe.spin_until(lambda: _level(probe.status('siso_sim', killed)) == 'ERROR',
                      'ERROR on /diagnostics', 5.0)
     status = probe.status('siso_sim', killed)
     assert 'no effort' in status.message and int(_value(status, 'effort_timeouts')) >= 1
-    probe.spin_for(0.3)
-    assert all(list(m.effort) == [0.0] for m in probe.messages('state', zero_at)), \
+    # 0.3 s of the plant integrated since: up to the state stamped 0.3 s after that one.
+    probe.spin_until(lambda: stamp_ns(probe.seen['state'][-1][1]) >= stamp_ns(zero) + 300_000_000,
+                     '0.3 s of states after the first with zero effort', 5.0)
+    assert all(list(m.effort) == [0.0] for m in probe.stamped('state', stamp_ns(zero))), \
         'a stale command was integrated'
-    restarted, restarted_epoch = time.monotonic(), time.time()
+    restarted, restarted_ns = time.monotonic(), time.time_ns()
+    restarted_epoch = restarted_ns / 1e9
     node_processes('controller_2', *CONTROLLER, '--ros-args', '--params-file', str(EXAMPLE1))
     probe.spin_until(lambda: probe.first_at('state', lambda m: list(m.effort) != [0.0],
                                             restarted) is not None, 'efforts again')
     controlled = probe.first_at('state', lambda m: list(m.effort) != [0.0], restarted)
-    probe.spin_until(lambda: probe.tracking(after=restarted), 'tracking again')
+    # The new controller's ticks are of states published after it started, so after now.
+    probe.spin_until(lambda: probe.tracking(after_ns=restarted_ns), 'tracking again')
     tracking = time.monotonic() - restarted
     log = simulator.stderr()
     assert _count(log, 'no effort for 0.02 s: integrating zero effort', killed_epoch,
