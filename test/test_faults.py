@@ -291,12 +291,6 @@ class Probe:
                 timeout_s, what)
             self.executor.spin_once(timeout_sec=0.02)
 
-    def spin_for(self, seconds: float) -> None:
-        """Process messages for ``seconds``."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-
     def internal(self, msg, name: str) -> float:
         """Return one internal of an internals message."""
         return msg.position[list(msg.name).index(name)]
@@ -789,7 +783,8 @@ def test_lockstep_waits_for_the_effort_and_reports_the_stall(node_processes, pro
     probe.spin_until(lambda: _level(probe.status('siso_sim')) == 'WARN'
                      and 'no effort' in probe.status('siso_sim').message, 'the stall report')
     assert _value(probe.status('siso_sim'), 'steps') == '0'
-    probe.spin_for(1.2)  # two republications of step 0
+    probe.spin_until(lambda: len(probe.messages('state')) >= 3,
+                     'step 0 and two republications of it', 5.0)
     stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in probe.messages('state')}
     assert stamps == {(0, 0)} and len(probe.messages('state')) >= 2
     from sensor_msgs.msg import JointState
