@@ -137,9 +137,11 @@ def _assert_clean_exit(process, status: int) -> None:
     assert 'Traceback' not in process.stderr(), process.stderr()
 
 
-def _filtered_error_holds(probe: Probe, lambda_1: float) -> bool:
-    """Tell whether the newest internals satisfy r = e' + lambda_1 e, (2) with n = 2."""
-    e, e_dot, r = (probe.latest(name) for name in ('e', 'e_dot', 'r'))
+def _filtered_error_holds(probe: Probe, lambda_1: float, message=None) -> bool:
+    """Tell whether internals (the newest) satisfy r = e' + lambda_1 e, (2) with n = 2."""
+    message = probe.internals[-1] if message is None else message
+    e, e_dot, r = (message.position[list(message.name).index(name)]
+                   for name in ('e', 'e_dot', 'r'))
     return math.isclose(r, e_dot + lambda_1 * e, rel_tol=1e-9, abs_tol=1e-12)
 
 
@@ -213,9 +215,11 @@ def test_live_retuning_checks_and_reset(node_processes, probe):
     assert not result.successful
     assert probe.get('kv') == 40.0, 'a refused set changed kv'
 
-    count = len(probe.internals)
-    probe.spin_until(lambda: len(probe.internals) > count + 50, 'the loop after refusals')
-    assert _filtered_error_holds(probe, 20.0)
+    refused_ns = time.time_ns()  # ticks of states stamped later come after the refusals
+    probe.spin_until(lambda: len(stamped_after(probe.internals, refused_ns)) > 50,
+                     'the loop after refusals')
+    assert all(_filtered_error_holds(probe, 20.0, m)
+               for m in stamped_after(probe.internals, refused_ns))
     assert probe.latest('late_ticks') >= 0.0
 
     probe.spin_until(lambda: probe.latest('weight_norm_f') > 0.01, 'the weights to adapt')
