@@ -394,14 +394,18 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     assert held == [([0.0], [2.0 * math.pi])] * len(held), 'y_d moved before the loop closed'
     probe.spin_until(lambda: _subscribes(probe, '/effort', 'reference'), 'its effort reader')
 
-    count = len(received)
     sent_ns = time.time_ns()
     effort.publish(JointState(name=['u'], effort=[0.0]))
-    probe.spin_until(lambda: len(received) >= count + 300, '300 samples after the effort')
+
+    def moving():
+        # Samples stamped after the effort, y_d moved: the next 300 messages the probe takes
+        # from its queue could still be samples held from before.
+        return [m for m in stamped_after(received, sent_ns) if m.points[0].positions[0] != 0.0]
+
+    probe.spin_until(lambda: len(moving()) >= 200, '200 samples of y_d moving after the effort')
     # Read within the first second, where t maps to y_d one to one.
-    moving = [m for m in received[count:] if m.points[0].positions[0] != 0.0]
-    starts = {stamp_ns(m) - _sine_t_ns(m) for m in moving[:200]}
-    assert len(moving) >= 200 and max(starts) - min(starts) <= 1000, sorted(starts)
+    starts = {stamp_ns(m) - _sine_t_ns(m) for m in moving()[:200]}
+    assert max(starts) - min(starts) <= 1000, sorted(starts)
     start_ns = min(starts)
     assert sent_ns <= start_ns <= sent_ns + 0.5 * timebase.NS_PER_S, (start_ns - sent_ns)
     assert all(m.points[0].positions[0] == 0.0 for m in received if stamp_ns(m) < start_ns)
