@@ -511,6 +511,18 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
     _assert_clean_exit(controller, controller.stop())
 
 
+def _restarted(messages: list) -> list:
+    """
+    Return the messages from the first one not stamped after the one before it: a restart.
+
+    The probe's queue may still hold ticks of the first run after the kill, so a count of
+    messages from then on is no window of the new run; its stamps starting again are.
+    """
+    stamps = [stamp_ns(message) for message in messages]
+    start = next((i for i in range(1, len(stamps)) if stamps[i] <= stamps[i - 1]), len(stamps))
+    return messages[start:]
+
+
 def test_lockstep_follows_a_simulator_restarted_from_zero(node_processes, probe):
     """
     Lockstep: a simulator killed and started again from t = 0 is followed from its step 0.
@@ -526,11 +538,11 @@ def test_lockstep_follows_a_simulator_restarted_from_zero(node_processes, probe)
     probe.spin_until(lambda: len(probe.internals) >= 300, '300 steps')
     simulator.popen.kill()
     simulator.popen.wait()
-    probe.spin_for(QUIET_S)
-    before = len(probe.internals)
+    probe.spin_until(lambda: 'no valid state' in getattr(probe.controller_status(), 'message',
+                                                         ''), 'the watchdog to trip', 10.0)
     node_processes('siso_sim_2', *SIMULATOR, *lockstep)
-    probe.spin_until(lambda: len(probe.internals) >= before + 300, '300 steps again')
-    again = probe.internals[before:]
+    probe.spin_until(lambda: len(_restarted(probe.internals)) >= 300, '300 steps again')
+    again = _restarted(probe.internals)
     assert [stamp_ns(m) for m in again[:300]] == [k * PERIOD_NS for k in range(300)]
     for message in again:
         values = dict(zip(message.name, message.position))
