@@ -224,16 +224,23 @@ def test_live_retuning_checks_and_reset(node_processes, probe):
 
     probe.spin_until(lambda: probe.latest('weight_norm_f') > 0.01, 'the weights to adapt')
     before = probe.latest('weight_norm_f')
+    seen = len(probe.internals)
     response = probe.call(Trigger, '/controller/reset_adaptation', Trigger.Request())
     assert response.success, response.message
-    # A state stamped after the answer was published after the reset was asked for, so its
-    # tick is computed from the initial weights on (the probe's queue may still hold ticks
-    # from before the reset: a count of ticks from here is no window after it).
-    reset_ns = time.time_ns()
-    probe.spin_until(lambda: len(stamped_after(probe.internals, reset_ns)) >= 100,
-                     '100 ticks stamped after the reset')
-    after = min(m.position[list(m.name).index('weight_norm_f')]
-                for m in stamped_after(probe.internals, reset_ns)[:100])
+    answered_ns = time.time_ns()
+
+    def since_the_reset():
+        # The reset is at a tick after the last one seen before the call, and at or before the
+        # first of a state stamped after the answer (published after it). The probe's queue
+        # can be behind at either end, so neither a count from the answer nor the ticks stamped
+        # after it are a window that holds the reset: these ticks are, up to the 100th stamped
+        # after the answer.
+        later = [i for i in range(seen, len(probe.internals))
+                 if stamp_ns(probe.internals[i]) > answered_ns]
+        return probe.internals[seen:later[99] + 1] if len(later) >= 100 else []
+
+    probe.spin_until(since_the_reset, '100 ticks stamped after the reset')
+    after = min(m.position[list(m.name).index('weight_norm_f')] for m in since_the_reset())
     assert after < 0.1 * before, (before, after)
 
 
