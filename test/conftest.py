@@ -1,22 +1,56 @@
 """Shared fixtures: an environment of its own for every test that starts ROS 2 processes."""
 
+import fcntl
 import itertools
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
+import tempfile
 
 import pytest
 from waiting import complete_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Domains 100..232 (Fast DDS allows up to 232); each test of a run takes the next one, starting
-# at an offset from the pid so that runs side by side rarely meet.
+# Domains 100..232 (Fast DDS allows up to 232); each test takes one that no other process on
+# this machine uses: none of its RTPS ports is open, and no other test run holds its lock file.
 _FIRST_DOMAIN = 100
 _DOMAIN_COUNT = 133
 _domains = itertools.count((os.getpid() % 50))
+_LOCKS = Path(tempfile.gettempdir()) / 'adaptive_rbf_control_domains'
+
+
+def _rtps_ports_open(domain: int) -> bool:
+    """Tell whether a UDP port of ``domain``'s RTPS range (7400 + 250 domain, 250) is open."""
+    low = 7400 + 250 * domain
+    for table in ('/proc/net/udp', '/proc/net/udp6'):
+        try:
+            rows = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        if any(low <= int(row.split()[1].rsplit(':', 1)[1], 16) < low + 250 for row in rows):
+            return True
+    return False
+
+
+def _free_domain():
+    """Return (domain, its lock file, open and locked): a domain nothing else here uses."""
+    _LOCKS.mkdir(exist_ok=True)
+    for _ in range(2 * _DOMAIN_COUNT):
+        domain = _FIRST_DOMAIN + next(_domains) % _DOMAIN_COUNT
+        lock = open(_LOCKS / str(domain), 'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        if not _rtps_ports_open(domain):
+            return domain, lock
+        lock.close()
+    raise RuntimeError('no free ROS domain in %d..%d' % (
+        _FIRST_DOMAIN, _FIRST_DOMAIN + _DOMAIN_COUNT - 1))
 
 
 def _prepend(path: str, current: str) -> str:
@@ -28,9 +62,8 @@ _SHARED_KEYS = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'RMW_IMPLEMENT
                 'AMENT_PREFIX_PATH')
 
 
-def _ros_environment() -> dict:
-    """Return the environment of ``ros_env`` with the next domain of the run."""
-    domain = _FIRST_DOMAIN + next(_domains) % _DOMAIN_COUNT
+def _ros_environment(domain: int) -> dict:
+    """Return the environment of ``ros_env`` in ``domain``."""
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -42,25 +75,30 @@ def _ros_environment() -> dict:
 
 
 @pytest.fixture
-def ros_env(monkeypatch) -> dict:
+def ros_env(monkeypatch):
     """
-    Return an environment for ROS 2 subprocesses, with a ROS_DOMAIN_ID unique in the run.
+    Yield an environment for ROS 2 subprocesses, in a ROS_DOMAIN_ID nothing else here uses.
 
     DDS stays on loopback, Fast DDS is the RMW, the venv prefix is in AMENT_PREFIX_PATH and
     the repository root in PYTHONPATH. The same variables are set in this process for the
-    test's duration, so an rclpy context made here joins the same domain.
+    test's duration, so an rclpy context made here joins the same domain. Other runs of the
+    suite on the machine (other engineers, CI jobs) cannot meet it: the domain stays locked
+    until the test ends.
     """
-    env = _ros_environment()
-    for key in _SHARED_KEYS:
-        monkeypatch.setenv(key, env[key])
-    return env
+    domain, lock = _free_domain()
+    with lock:
+        env = _ros_environment(domain)
+        for key in _SHARED_KEYS:
+            monkeypatch.setenv(key, env[key])
+        yield env
 
 
 @pytest.fixture(scope='module')
-def module_ros_env() -> dict:
+def module_ros_env():
     """Yield an environment like ``ros_env``'s, one domain for all the tests of a module."""
-    env = _ros_environment()
-    with pytest.MonkeyPatch.context() as patch:
+    domain, lock = _free_domain()
+    with lock, pytest.MonkeyPatch.context() as patch:
+        env = _ros_environment(domain)
         for key in _SHARED_KEYS:
             patch.setenv(key, env[key])
         yield env
