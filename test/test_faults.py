@@ -28,7 +28,7 @@ from adaptive_rbf_control.offline import run_offline
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 import pytest
-from waiting import complete_lines, complete_text, stamp_ns, stamped_after
+from waiting import complete_lines, complete_text, spin_until, stamp_ns, stamped_after
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
@@ -285,11 +285,7 @@ class Probe:
 
     def spin_until(self, condition, what: str, timeout_s: float = STARTUP_S) -> None:
         """Spin until ``condition()`` holds; fail after ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            assert time.monotonic() < deadline, 'timed out after %g s waiting for %s' % (
-                timeout_s, what)
-            self.executor.spin_once(timeout_sec=0.02)
+        spin_until(self.executor, condition, what, timeout_s)
 
     def internal(self, msg, name: str) -> float:
         """Return one internal of an internals message."""

@@ -27,7 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-from waiting import stamp_ns, stamped_after
+from waiting import spin_until, stamp_ns, stamped_after
 
 pytestmark = pytest.mark.ros
 
@@ -65,11 +65,7 @@ class Probe:
 
     def spin_until(self, condition, what: str, timeout_s: float = STARTUP_S) -> None:
         """Spin until ``condition()`` holds; fail after ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            assert time.monotonic() < deadline, 'timed out after %g s waiting for %s' % (
-                timeout_s, what)
-            self.executor.spin_once(timeout_sec=0.05)
+        spin_until(self.executor, condition, what, timeout_s)
 
     def spin_for(self, seconds: float) -> None:
         """Process messages for ``seconds``."""

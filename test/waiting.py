@@ -9,12 +9,19 @@ loaded machine). A file another process is writing is read up to its last comple
     from waiting import complete_lines, stamped_after
     event_ns = time.time_ns()  # once the event has happened
     probe.spin_until(lambda: len(stamped_after(probe.internals, event_ns)) >= 100, ...)
+
+``spin_until`` is the probes' wait: it takes what has come before it looks again, so a
+condition that reads all the messages so far does not slow the probe behind its topics.
 """
 
 from pathlib import Path
+import time
 from typing import Iterable, List
 
 from adaptive_rbf_control.ros_common import to_ns
+
+#: Callbacks taken, at most, between two looks at a condition.
+BATCH = 50
 
 
 def complete_text(path: Path) -> str:
@@ -36,3 +43,14 @@ def stamp_ns(msg) -> int:
 def stamped_after(messages: Iterable, t_ns: int) -> list:
     """Return the messages stamped after ``t_ns``, in their order."""
     return [msg for msg in messages if stamp_ns(msg) > t_ns]
+
+
+def spin_until(executor, condition, what: str, timeout_s: float) -> None:
+    """Spin ``executor`` until ``condition()`` holds; fail after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, 'timed out after %g s waiting for %s' % (
+            timeout_s, what)
+        executor.spin_once(timeout_sec=0.02)
+        for _ in range(BATCH):  # what else is in, before the condition is evaluated again
+            executor.spin_once(timeout_sec=0.0)
