@@ -690,7 +690,8 @@ def test_simulator_killed_and_restarted_the_controller_recovers(
     # Frozen: once what was computed before the trip has come in, no internals come at all.
     probe.spin_until(lambda: time.monotonic() - probe.seen['internals'][-1][0] > 0.5,
                      'the internals to stop (nothing computed while stale)', 5.0)
-    safe_at, _ = safe_effort()
+    safe_at, safe = safe_effort()
+    last_state_epoch = stamp_ns(safe) / 1e9  # the last state the controller had
     after = [(stamp_ns(m), list(m.effort)) for m in probe.messages('effort', safe_at)]
     assert all(effort == [0.0] for _, effort in after), [a for a in after if a[1] != [0.0]][:5]
 
@@ -707,12 +708,15 @@ def test_simulator_killed_and_restarted_the_controller_recovers(
     tracking = time.monotonic() - restarted
     assert controller.popen.poll() is None, 'the controller restarted'
     log = controller.stderr()
-    # Logged once for the outage. (A process starting on 2 loaded cores can stall the loop
-    # past 20 ms, and the watchdog then trips for that too: seen as the new simulator starts.)
-    assert _count(log, 'no valid state for 0.02 s', killed_epoch, restarted_epoch) == 1, log
+    # Logged once for the outage, which began with the last state the controller had: just
+    # before the kill, or earlier if the loaded machine stalled the simulator. (A process
+    # starting on 2 loaded cores can stall the loop past 20 ms, and the watchdog then trips
+    # for that too: seen as the new simulator starts.)
+    assert _count(log, 'no valid state for 0.02 s', last_state_epoch,
+                  restarted_epoch) == 1, log
     assert _count(log, 'valid state again after', killed_epoch) >= 1, log
-    # The controller's own time of the trip: the last state came just before the kill.
-    tripped = _logged_at(log, 'no valid state', killed_epoch) - killed_epoch
+    # The controller's own time of the trip, from the kill (< 0 after such a stall).
+    tripped = _logged_at(log, 'no valid state', last_state_epoch) - killed_epoch
     assert tripped < TRIP_BOUND_S, tripped
     record_property('controller_trip_after_kill_s', round(tripped, 4))
     print('simulator killed: the controller tripped after %.1f ms, the probe had the safe '
@@ -740,6 +744,11 @@ def test_controller_killed_the_simulator_applies_zero(node_processes, probe, rec
     probe.spin_until(lambda: probe.first('state', zero_effort),
                      'a state integrated with zero effort', 5.0)
     zero_at, zero = probe.first('state', zero_effort)
+    # The outage began with the last effort applied: just before the kill, or earlier if the
+    # loaded machine stalled the controller.
+    last_effort_epoch = stamp_ns(next(
+        m for _, m in reversed(probe.seen['state'])
+        if stamp_ns(m) < stamp_ns(zero) and list(m.effort) != [0.0])) / 1e9
     probe.spin_until(lambda: _level(probe.status('siso_sim', killed)) == 'ERROR',
                      'ERROR on /diagnostics', 5.0)
     status = probe.status('siso_sim', killed)
@@ -759,10 +768,10 @@ def test_controller_killed_the_simulator_applies_zero(node_processes, probe, rec
     probe.spin_until(lambda: probe.tracking(after_ns=restarted_ns), 'tracking again')
     tracking = time.monotonic() - restarted
     log = simulator.stderr()
-    assert _count(log, 'no effort for 0.02 s: integrating zero effort', killed_epoch,
+    assert _count(log, 'no effort for 0.02 s: integrating zero effort', last_effort_epoch,
                   restarted_epoch) == 1, log
     assert _count(log, 'effort again after', killed_epoch) >= 1, log
-    tripped = _logged_at(log, 'no effort for', killed_epoch) - killed_epoch
+    tripped = _logged_at(log, 'no effort for', last_effort_epoch) - killed_epoch
     assert tripped < TRIP_BOUND_S, tripped
     record_property('simulator_trip_after_kill_s', round(tripped, 4))
     print('controller killed: the simulator tripped after %.1f ms, the probe had a state '
