@@ -14,10 +14,11 @@ from waiting import complete_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# Domains 100..232 (Fast DDS allows up to 232); each test takes one that no other process on
-# this machine uses: none of its RTPS ports is open, and no other test run holds its lock file.
-_FIRST_DOMAIN = 100
-_DOMAIN_COUNT = 133
+# Domains 1..99, whose RTPS ports (7650..32399) lie below the kernel's ephemeral ports, so an
+# open port of a domain's range is a DDS participant's; each test takes one that no other
+# process on this machine uses: none of its ports is open, no other test run holds its lock.
+_FIRST_DOMAIN = 1
+_DOMAIN_COUNT = 99
 _domains = itertools.count((os.getpid() % 50))
 _LOCKS = Path(tempfile.gettempdir()) / 'adaptive_rbf_control_domains'
 
