@@ -222,10 +222,13 @@ def test_command_line(runs, tmp_path, capsys):
 @pytest.mark.ros
 def test_play_reproduces_order_and_timing(tmp_path, ros_env, rclpy_context):
     """
-    Played messages arrive in the recorded order and with the recorded timing.
+    Played messages arrive in the recorded order of each topic and with the recorded timing.
 
-    Tolerance: each within 25 ms of its recorded time, median 3 ms, after removing the one
-    constant offset of the run (the first message's own delivery delay is not play's timing).
+    DDS orders messages within a topic only: a ``/state`` and an ``/effort`` published a few
+    ms apart may be taken by the listener in either order, so the order across topics is
+    judged by the timing. Tolerance: each within 25 ms of its recorded time, median 3 ms,
+    after removing the one constant offset of the run (the first message's own delivery delay
+    is not play's timing).
     """
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -262,8 +265,12 @@ def test_play_reproduces_order_and_timing(tmp_path, ros_env, rclpy_context):
     finally:
         process.kill()
     assert process.returncode == 0, log_text
-    assert [(t, d) for t, d, _ in received] == [(t, d) for t, d, _ in recorded]
-    played = np.array([at - received[0][2] for _, _, at in received])
+    for topic in ('/state', '/effort'):
+        assert [d for t, d, _ in received if t == topic] == [
+            d for t, d, _ in recorded if t == topic], topic
+    arrival = {bytes(d): at for _, d, at in received}
+    played = np.array([arrival[bytes(d)] for _, d, _ in recorded])
+    played -= played[0]
     wanted = np.array([(log - recorded[0][2]) * 1e-9 for _, _, log in recorded])
     offset = played - wanted
     deviation = np.abs(offset - np.median(offset))
