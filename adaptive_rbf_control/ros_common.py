@@ -1,5 +1,5 @@
 """
-Helpers shared by the nodes: parameters, QoS, stamps, message buffers, executor and main.
+Helpers shared by the nodes: parameters, QoS, stamps, executor and main.
 
 Every node declares its parameters from a table of :mod:`adaptive_rbf_control.parameters`
 (:func:`declare_table`), so ``ros2 param describe`` shows the same description, range and
@@ -13,7 +13,6 @@ import array
 import os
 import re
 import signal
-import struct
 import sys
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
@@ -22,7 +21,6 @@ from adaptive_rbf_control.config import check_parameter_files, ConfigError, read
 from adaptive_rbf_control.parameters import ParameterSpec
 from adaptive_rbf_control.timebase import NS_PER_S
 from builtin_interfaces.msg import Time
-import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -33,9 +31,7 @@ from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import JointState
 import yaml
 
 
@@ -76,107 +72,6 @@ def steady_clock() -> Clock:
 def to_ns(stamp: Time) -> int:
     """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
     return stamp.sec * NS_PER_S + stamp.nanosec
-
-
-class SerializedMessage:
-    """
-    A message kept in its serialized (CDR) form: stamp and float64[] fields written in place.
-
-    Publishing bytes skips rclpy's conversion of the message object, about 4 us against 14 us
-    for a JointState of 14 names here; the names and the array sizes are fixed at
-    construction, the stamp and the values change.
-
-    Parameters
-    ----------
-    message : ROS message
-        The message, with every field set (array fields at their final size).
-    arrays : sequence of (object, str)
-        The float64[] fields to write later, as (the message or a sub-message, field name).
-    stamp : builtin_interfaces/Time, optional
-        The stamp to write later (a sub-message of ``message``).
-
-    Attributes
-    ----------
-    views : list of numpy.ndarray
-        Writable float64 views of ``arrays`` in the serialized bytes, in order.
-    offsets : list of int
-        Where each of ``arrays`` starts in ``buffer`` (for ``struct.pack_into``).
-    buffer : bytearray
-        The serialized message.
-
-    Notes
-    -----
-    The fields are found by serializing the message once with distinct marker values in them
-    (checked to occur exactly once) and restoring it; CDR stores them as plain little-endian
-    doubles and int32/uint32, so writing the bytes there is writing the fields.
-
-    """
-
-    def __init__(self, message, arrays: Sequence[Tuple[object, str]],
-                 stamp: Optional[Time] = None) -> None:
-        markers = []
-        saved = []
-        for index, (owner, field) in enumerate(arrays):
-            values = getattr(owner, field)
-            saved.append(list(values))
-            marked = [_marker(index, i) for i in range(len(values))]
-            setattr(owner, field, array.array('d', marked))
-            markers.append((len(marked), struct.pack('<%dd' % len(marked), *marked)))
-        if stamp is not None:
-            saved_stamp = (stamp.sec, stamp.nanosec)
-            stamp.sec, stamp.nanosec = _STAMP_MARKER
-        self.buffer = bytearray(serialize_message(message))
-        if self.buffer[:2] != b'\x00\x01':
-            raise ValueError('expected little-endian CDR (got encapsulation %r)'
-                             % bytes(self.buffer[:4]))
-        self.offsets = [self._find(pattern) if size else 0 for size, pattern in markers]
-        self.views = [np.frombuffer(self.buffer, dtype='<f8', count=size, offset=offset)
-                      if size else np.empty(0)
-                      for (size, _), offset in zip(markers, self.offsets)]
-        self._stamp_offset = None
-        if stamp is not None:
-            self._stamp_offset = self._find(struct.pack('<iI', *_STAMP_MARKER))
-            stamp.sec, stamp.nanosec = saved_stamp
-            self.set_stamp(0)
-        for (owner, field), values in zip(arrays, saved):
-            setattr(owner, field, array.array('d', values))
-        for view, values in zip(self.views, saved):
-            view[:] = values
-
-    def _find(self, pattern: bytes) -> int:
-        offset = self.buffer.find(pattern)
-        if not pattern or offset < 0 or self.buffer.find(pattern, offset + 1) >= 0:
-            raise ValueError('cannot locate a field in the serialized message')
-        return offset
-
-    def set_stamp(self, t_ns: int) -> None:
-        """Write integer nanoseconds into the stamp."""
-        struct.pack_into('<iI', self.buffer, self._stamp_offset, *divmod(t_ns, NS_PER_S))
-
-    def publish(self, publisher) -> None:
-        """Publish the message's current bytes."""
-        publisher.publish(bytes(self.buffer))
-
-
-_STAMP_MARKER = (0x7A5B3C1D, 0x2E4F6A7B)
-
-
-def _marker(index: int, position: int) -> float:
-    """Return a double unlikely to occur in a message, distinct for each (field, element)."""
-    return 7.123456789012345e-211 * (1.0 + (64 * index + position) / 4096.0)
-
-
-def joint_state_serialized(names: Sequence[str], position: int = 0, velocity: int = 0,
-                           effort: int = 0) -> SerializedMessage:
-    """
-    Return a serialized ``JointState`` with writable views of position, velocity and effort.
-
-    The views are ``views[0]``, ``views[1]``, ``views[2]`` (empty when the length is 0).
-    """
-    message = JointState(name=list(names), position=[0.0] * position,
-                         velocity=[0.0] * velocity, effort=[0.0] * effort)
-    return SerializedMessage(message, [(message, 'position'), (message, 'velocity'),
-                                       (message, 'effort')], message.header.stamp)
 
 
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:

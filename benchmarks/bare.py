@@ -10,7 +10,7 @@ The floors of the ROS benchmarks: a bare rclpy timer, publish and echo, as proce
 ``timer``: one node whose timer callback only stores ``time.monotonic_ns()``; it runs for the
 duration after its first tick and saves the tick times (int64 ns) to FILE. ``publish``: the
 same timer, whose callback publishes an effort-sized ``sensor_msgs/JointState`` (one name, one
-effort, kept serialized: the controller's own publish) on ``bare_effort`` with the loop's QoS
+effort, kept as bytes: the controller's own publish) on ``bare_effort`` with the loop's QoS
 and times that publish; from the first tick with a reader on the topic it saves (tick time,
 publish wall time) in ns, shape (K, 2). ``echo``: one node that publishes on ``pong`` every
 ``sensor_msgs/JointState`` it receives on ``ping``, with the QoS of the loop's topics. All
@@ -25,7 +25,7 @@ import sys
 import time
 from typing import List, Optional
 
-from adaptive_rbf_control import ros_common
+from adaptive_rbf_control import cdr, ros_common
 import numpy as np
 import rclpy
 from rclpy.node import Node
@@ -55,7 +55,7 @@ class BarePublish(Node):
         super().__init__('bare_publish')
         self.times = np.zeros((ticks, 2), dtype=np.int64)
         self.count = 0
-        self._message = ros_common.joint_state_serialized(['u'], effort=1)
+        self._message = cdr.JointStateWriter(['u'], effort=1)
         self._publisher = self.create_publisher(JointState, 'bare_effort',
                                                 ros_common.PUBLISHER_QOS)
         self.create_timer(1.0 / rate_hz, self._on_timer)
@@ -65,7 +65,7 @@ class BarePublish(Node):
             return  # the floor is a publish to one reader, as the controller's to the simulator
         if self.count < len(self.times):
             tick_ns, start = time.monotonic_ns(), time.perf_counter_ns()
-            self._message.publish(self._publisher)  # timed as the controller times its own
+            self._publisher.publish(self._message.data())  # timed as the controller times its own
             self.times[self.count] = (tick_ns, time.perf_counter_ns() - start)
             self.count += 1
 

@@ -147,12 +147,11 @@ class SimulatorNode(Node):
         self._period_ns = self._simulator.period_ns
         self._clock_steps = max(1, round(values['rate_hz'] / values['clock_rate_hz']))
         n_joints = len(plant.joint_names)
-        # Kept serialized: each step writes the stamp and the values into the bytes.
-        self._state_out = ros_common.joint_state_serialized(
+        # Kept as bytes: each step writes the stamp and the values into them.
+        self._state_out = cdr.JointStateWriter(
             plant.joint_names, position=n_joints, velocity=n_joints, effort=plant.n_inputs)
         self._position, self._velocity, self._applied = self._state_out.views
-        clock = Clock()
-        self._clock_out = ros_common.SerializedMessage(clock, [], clock.clock)
+        self._clock_out = cdr.ClockWriter()
         self._latest = np.zeros(plant.n_inputs)
         self._latest_ns = -1  # stamp of the state the latest effort was computed from
         self._published_ns = -2  # stamp of the latest state published after the start
@@ -193,7 +192,7 @@ class SimulatorNode(Node):
         self._publish_state(t_ns)
         if clock or not self._simulator.step_index % self._clock_steps:
             self._clock_out.set_stamp(t_ns)
-            self._clock_out.publish(self._clock_pub)
+            self._clock_pub.publish(self._clock_out.data())
 
     def _publish_state(self, stamp_ns: int) -> None:
         position, velocity = self._simulator.joint_state()
@@ -204,7 +203,7 @@ class SimulatorNode(Node):
         stamp_ns = max(stamp_ns, self._stamp_ns)
         self._stamp_ns = stamp_ns
         self._state_out.set_stamp(stamp_ns)
-        self._state_out.publish(self._state_pub)
+        self._state_pub.publish(self._state_out.data())
         self._published = time.monotonic()
 
     def _effort_of(self, msg: cdr.JointStateSample) -> Optional[np.ndarray]:

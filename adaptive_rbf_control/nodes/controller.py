@@ -224,14 +224,13 @@ class ControllerNode(Node):
 
         names = tuple(controller.internal_names)
         self._n_internals = len(names)
-        # Kept serialized: each tick writes the stamp and the values into the bytes.
-        self._effort_out = ros_common.joint_state_serialized(plant.input_names,
-                                                             effort=plant.n_inputs)
-        self._effort = self._effort_out.views[2]
+        # Kept as bytes: each tick writes the stamp and the values into them.
+        self._effort_out = cdr.JointStateWriter(plant.input_names, effort=plant.n_inputs)
+        self._effort = self._effort_out.effort
         loop_names = LOOP_INTERNALS + tuple(EFFORT_INTERNAL % name for name in plant.input_names)
-        self._internals_out = ros_common.joint_state_serialized(
+        self._internals_out = cdr.JointStateWriter(
             names + loop_names, position=len(names) + len(loop_names))
-        self._internals = self._internals_out.views[0]
+        self._internals = self._internals_out.position
         # Where the loop internals (dt, compute_time, ..., the effort) sit in the bytes.
         self._loop_offset = self._internals_out.offsets[0] + 8 * len(names)
         self._pack_loop = struct.Struct('<%dd' % len(loop_names)).pack_into
@@ -326,7 +325,7 @@ class ControllerNode(Node):
             return
         if stamp_ns == self._computed_ns:
             # The simulator is still waiting for this stamp's effort: send it again.
-            self._effort_out.publish(self._effort_pub)
+            self._effort_pub.publish(self._effort_out.data())
         elif self._sim_time or self._reference_point is not None:
             self._compute_on_state()
 
@@ -456,7 +455,7 @@ class ControllerNode(Node):
             self._reject(error)
         self._effort_out.set_stamp(self._state_ns)
         publish_ns = time.perf_counter_ns()
-        self._effort_out.publish(self._effort_pub)
+        self._effort_pub.publish(self._effort_out.data())
         published_ns = time.perf_counter_ns()
         compute_cpu_s = (time.thread_time_ns() - started_cpu_ns) / timebase.NS_PER_S
         compute_s = (published_ns - started_ns) / timebase.NS_PER_S
@@ -466,7 +465,7 @@ class ControllerNode(Node):
                         self._missed, self._late,
                         rejected['state'] + rejected['reference'], *self._effort)
         self._internals_out.set_stamp(self._state_ns)
-        self._internals_out.publish(self._internals_pub)
+        self._internals_pub.publish(self._internals_out.data())
         self._compute_sum += compute_s
         if compute_s > self._compute_max:
             self._compute_max = compute_s
@@ -583,7 +582,7 @@ class ControllerNode(Node):
         self._effort[:] = self._fallback()
         if self._state_msg is not None:
             self._effort_out.set_stamp(self._state_ns)
-        self._effort_out.publish(self._effort_pub)
+        self._effort_pub.publish(self._effort_out.data())
 
     # ------------------------------------------------------------------ parameters, services
     def _on_set_parameters(self, changes: List[Parameter]) -> SetParametersResult:

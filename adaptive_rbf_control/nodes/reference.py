@@ -17,17 +17,13 @@ The design notes are in ``docs/DESIGN.md``.
 import sys
 from typing import Dict, List, Optional
 
-from adaptive_rbf_control import factory, parameters, ros_common, timebase
+from adaptive_rbf_control import cdr, factory, parameters, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
-from builtin_interfaces.msg import Duration
 from plant_sims import make_plant
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
-# The JointTrajectoryPoint fields carrying y_d^(0..3).
-DERIVATIVE_FIELDS = ('positions', 'velocities', 'accelerations', 'effort')
+from trajectory_msgs.msg import JointTrajectory
 
 
 class ReferenceNode(Node):
@@ -54,10 +50,10 @@ class ReferenceNode(Node):
             self._reference = factory.make_reference(values, self._plant)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
-        self._fields = DERIVATIVE_FIELDS[:values['order'] + 1]
-        # Kept serialized, one message per number of points: each publication writes the
-        # stamp and the samples into the bytes.
-        self._messages: Dict[int, ros_common.SerializedMessage] = {}
+        self._fields = cdr.TRAJECTORY_FIELDS[:values['order'] + 1]  # y_d^(0..order)
+        # Kept as bytes, one message per number of points: each publication writes the stamp
+        # and the samples into them.
+        self._messages: Dict[int, cdr.JointTrajectoryWriter] = {}
         self._publisher = self.create_publisher(JointTrajectory, 'reference',
                                                 ros_common.PUBLISHER_QOS)
         self._start_ns: Optional[int] = None  # wall time: when t = 0
@@ -79,35 +75,24 @@ class ReferenceNode(Node):
                     JointState, 'effort', self._on_effort, ros_common.LATEST_QOS, raw=True)
             self.create_timer(1.0 / values['rate_hz'], self._on_timer)
 
-    def _message(self, count: int) -> ros_common.SerializedMessage:
-        """Return the serialized message of ``count`` points, a period apart."""
+    def _message(self, count: int) -> cdr.JointTrajectoryWriter:
+        """Return the message of ``count`` points, a period apart."""
         message = self._messages.get(count)
         if message is None:
-            trajectory = JointTrajectory(joint_names=list(self._plant.output_names))
-            arrays = []
-            for k in range(count):
-                seconds, nanoseconds = divmod(k * self._period_ns, timebase.NS_PER_S)
-                point = JointTrajectoryPoint(
-                    time_from_start=Duration(sec=seconds, nanosec=nanoseconds))
-                for field in self._fields:
-                    setattr(point, field, [0.0] * self._plant.n_outputs)
-                    arrays.append((point, field))
-                trajectory.points.append(point)
-            message = ros_common.SerializedMessage(trajectory, arrays, trajectory.header.stamp)
+            message = cdr.JointTrajectoryWriter(
+                self._plant.output_names, self._fields,
+                [k * self._period_ns for k in range(count)])
             self._messages[count] = message
         return message
 
     def _publish(self, stamp_ns: int, t_ns: int, count: int = 1) -> None:
         """Publish the samples of t_ns and the ``count - 1`` steps after it, stamped stamp_ns."""
         message = self._message(count)
-        views = message.views
-        columns = len(self._fields)
         for k in range(count):
-            sample = self._reference.sample(timebase.seconds(t_ns + k * self._period_ns))
-            for j in range(columns):
-                views[k * columns + j][:] = sample[:, j]
+            message.set_point(k, self._reference.sample(
+                timebase.seconds(t_ns + k * self._period_ns)))
         message.set_stamp(stamp_ns)
-        message.publish(self._publisher)
+        self._publisher.publish(message.data())
 
     def _on_clock(self, msg: Clock) -> None:
         """Publish the samples up to the look-ahead not out yet; from this one's if unforeseen."""
