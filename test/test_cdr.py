@@ -70,6 +70,7 @@ def assert_exact(written: bytes, message) -> None:
     name = type_name(message)
     reference = serialize_message(message)
     size = len(written)
+    assert size % 4 == 0  # no payload padding needed after it
     assert cdr.serialized_size(name, written) == size
     assert cdr.serialized_size(name, reference) == size
     assert len(reference) >= size
