@@ -10,6 +10,7 @@ rclpy's bytes is checked to carry nothing of the message.
 import array
 import math
 from pathlib import Path
+import struct
 import subprocess
 import sys
 
@@ -48,13 +49,15 @@ def same(a, b):
 
 
 def plain(value):
-    """Return a message as nested tuples, float arrays as their bytes (NaN equals NaN)."""
+    """Return a message as nested tuples, floats as their bytes (NaN equals NaN)."""
     if hasattr(value, 'get_fields_and_field_types'):
         return tuple(plain(getattr(value, field)) for field in value.get_fields_and_field_types())
     if isinstance(value, (array.array, np.ndarray)):
         return value.tobytes()
     if isinstance(value, (list, tuple)):
         return tuple(plain(item) for item in value)
+    if isinstance(value, float):
+        return struct.pack('<d', value)
     return value
 
 
