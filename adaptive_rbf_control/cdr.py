@@ -373,6 +373,8 @@ class _Encoder:
 
     def float64s(self, count: int) -> int:
         """Append a float64[] of ``count`` zeros; return the offset of its first element."""
+        if count < 0:
+            raise ValueError('an array cannot have %d elements' % count)
         self.pack('I', 4, count)
         if count:
             self.align(8)

@@ -268,6 +268,7 @@ def test_a_stamp_beyond_int32_seconds_is_refused(writer, t_ns):
     lambda: cdr.JointTrajectoryWriter(['a'], ('positions', 'jerk')),
     lambda: cdr.JointTrajectoryWriter(['a'], ('positions', 'positions')),
     lambda: cdr.JointTrajectoryWriter(['a'], times_from_start=[2 ** 31 * NS_PER_S]),
+    lambda: cdr.JointStateWriter(['a'], effort=-1),
 ])
 def test_writers_refuse_what_a_message_cannot_hold(make):
     with pytest.raises(ValueError):
