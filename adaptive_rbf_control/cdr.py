@@ -485,12 +485,11 @@ class JointTrajectoryWriter(_Writer):
 
     Attributes
     ----------
-    buffer : bytearray
-        The message's bytes.
     views : tuple of tuple of numpy.ndarray
         ``views[k][j]``: a writable float64 view of point k's field ``fields[j]``.
     offsets : tuple of tuple of int
-        Where each ``views[k][j]`` starts in ``buffer``.
+        Where each ``views[k][j]`` starts in ``buffer``, the message's bytes (as a
+        :class:`JointStateWriter`'s, with ``set_stamp`` and ``data``).
 
     """
 
