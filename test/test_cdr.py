@@ -317,16 +317,16 @@ READERS = {'sensor_msgs/msg/JointState': cdr.joint_state,
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('scenario, options', [
-    ('example1_f_g_unknown', ()),  # lockstep: references of many points, /clock
-    ('two_link', ('--realtime',)),  # two joints, three reference fields, one point each
+@pytest.mark.parametrize('scenario', [
+    'example1_f_g_unknown',  # lockstep: references of many points, /clock
+    'two_link',  # two joints, three reference fields (an odd count: uneven strides)
 ])
-def test_every_recorded_message_is_exactly_its_cdr(scenario, options, ros_env, tmp_path):
+def test_every_recorded_message_is_exactly_its_cdr(scenario, ros_env, tmp_path):
     """Nothing after a message's last field but its alignment (at most 3 bytes)."""
     output = tmp_path / 'run.mcap'
     subprocess.run([sys.executable, '-m', 'adaptive_rbf_control.scenario',
                     str(ROOT / 'config' / ('%s.yaml' % scenario)), '--duration', '1',
-                    '--record', str(output), *options], env=ros_env, cwd=ROOT, check=True,
+                    '--record', str(output)], env=ros_env, cwd=ROOT, check=True,
                    stdout=subprocess.DEVNULL, timeout=180)
     counts = {}
     beyond = []
@@ -340,7 +340,6 @@ def test_every_recorded_message_is_exactly_its_cdr(scenario, options, ros_env, t
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if not 0 <= len(data) - size <= 3:
                 beyond.append((channel.topic, len(data) - size))
-    expected = LOOP_TOPICS - ({'/clock'} if options else set())
-    assert expected <= set(counts), counts
+    assert LOOP_TOPICS <= set(counts), counts
     assert not beyond, '%d of %d messages carry more than their alignment, e.g. %s' % (
         len(beyond), sum(counts.values()), beyond[:5])
