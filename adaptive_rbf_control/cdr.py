@@ -141,7 +141,18 @@ def _string(data: bytes, offset: int, order: str) -> Tuple[str, int]:
         raise CdrError('a string is not UTF-8') from None
 
 
+#: The string sequences read last, as (byte order, their bytes, the strings), newest last.
+_RECENT_STRINGS: List[Tuple[str, bytes, Tuple[str, ...]]] = []
+_RECENT_STRINGS_KEPT = 8
+
+
 def _strings(data: bytes, offset: int, order: str) -> Tuple[Tuple[str, ...], int]:
+    offset = _align(offset, 4)
+    for kept_order, raw, values in reversed(_RECENT_STRINGS):
+        end = offset + len(raw)
+        if kept_order == order and data[offset:end] == raw:
+            return values, end
+    start = offset
     count, offset = _count(data, offset, order)
     if count > len(data) - offset:
         raise CdrError('a sequence of %d strings runs past the end of the message' % count)
@@ -149,7 +160,10 @@ def _strings(data: bytes, offset: int, order: str) -> Tuple[Tuple[str, ...], int
     for _ in range(count):
         value, offset = _string(data, offset, order)
         values.append(value)
-    return tuple(values), offset
+    values = tuple(values)
+    _RECENT_STRINGS.append((order, bytes(data[start:offset]), values))
+    del _RECENT_STRINGS[:-_RECENT_STRINGS_KEPT]
+    return values, offset
 
 
 def _doubles(data: bytes, offset: int, order: str) -> Tuple[Tuple[float, ...], int]:

@@ -111,6 +111,19 @@ def test_joint_state_fields_round_trip(stamp, frame_id, name, position, velocity
         assert same(got, sent)
 
 
+
+@settings(max_examples=100, deadline=None)
+@given(sequences=st.lists(names, min_size=1, max_size=12), frame_ids=st.lists(
+    st.text(max_size=5), min_size=1, max_size=3))
+def test_names_read_again_and_interleaved_are_the_messages_own(sequences, frame_ids):
+    """The reader keeps the name sequences it read last; a message always gets its own."""
+    for index, name in enumerate(sequences * 2):
+        message = JointState(name=name)
+        message.header.frame_id = frame_ids[index % len(frame_ids)]
+        data = serialize_message(message)
+        assert cdr.joint_state(data).name == tuple(deserialize_message(data, JointState).name)
+
+
 point = st.tuples(doubles, doubles, doubles, doubles, stamps)
 
 
