@@ -6,7 +6,6 @@ dicts (:mod:`adaptive_rbf_control.parameters`), so the controller object that ru
 the tests and inside the ``controller`` node is the same, built the same way.
 """
 
-import math
 from typing import Callable, Sequence, Tuple
 
 from adaptive_rbf_control.baselines import linearise, LQRController, PIDController, PIDGains
@@ -15,12 +14,9 @@ from adaptive_rbf_control.laws import (Theorem1Controller, Theorem1Gains, Theore
 from adaptive_rbf_control.rbf import RBFNetwork
 from adaptive_rbf_control.references import (ConstantReference, SineReference,
                                              SmoothStepReference)
-from adaptive_rbf_control.timebase import period_ns
 import numpy as np
-from plant_sims import make_plant
+from plant_sims import make_plant, make_simulator
 from plant_sims.base import PlantModel
-from plant_sims.disturbances import parse_disturbances
-from plant_sims.integrator import Simulator
 from scipy import optimize
 
 __all__ = ['controller_gains', 'controller_input', 'make_controller', 'make_plant',
@@ -203,45 +199,3 @@ def make_reference(params: dict, plant: PlantModel):
     return SmoothStepReference(_per(params['initial'], m, 'initial'),
                                _per(params['final'], m, 'final'), params['start_s'],
                                params['duration_s'], order=order)
-
-
-def disturbance_specs(params: dict) -> list:
-    """Return the simulator's disturbances as the dicts plant_sims.disturbances parses."""
-    kinds = params['disturbance_kinds']
-    if list(kinds) == ['none']:
-        return []
-    columns = {name: params[key] for name, key in (
-        ('time_s', 'disturbance_times_s'), ('magnitude', 'disturbance_magnitudes'),
-        ('duration_s', 'disturbance_durations_s'),
-        ('frequency_hz', 'disturbance_frequencies_hz'))}
-    for name, values in columns.items():
-        if len(values) != len(kinds):
-            raise ValueError('disturbance_%s must have one value per disturbance kind (%d), '
-                             'got %d' % (name, len(kinds), len(values)))
-    specs = []
-    for i, kind in enumerate(kinds):
-        if kind == 'step':
-            specs.append({'kind': 'step', 'time_s': columns['time_s'][i],
-                          'magnitude': columns['magnitude'][i]})
-        else:
-            specs.append({'kind': 'sine', 'start_s': columns['time_s'][i],
-                          'duration_s': columns['duration_s'][i],
-                          'magnitude': columns['magnitude'][i],
-                          'frequency_hz': columns['frequency_hz'][i]})
-    return specs
-
-
-def make_simulator(params: dict, plant: PlantModel) -> Simulator:
-    """Return the fixed-step simulator of ``plant`` with its initial state and disturbances."""
-    initial = params['initial_state']
-    if list(initial) == [0.0]:
-        initial = plant.default_initial_state
-    elif len(initial) != plant.n_states:
-        raise ValueError('initial_state must have %d values (%s) or be [0.0] for the '
-                         'default (got %d)' % (plant.n_states, ', '.join(plant.state_names),
-                                               len(initial)))
-    if not all(math.isfinite(v) for v in initial):
-        raise ValueError('initial_state must be finite (got %r)' % (list(initial),))
-    return Simulator(plant, np.asarray(initial, dtype=float),
-                     period_ns=period_ns(params['rate_hz']), substeps=params['substeps'],
-                     disturbances=parse_disturbances(disturbance_specs(params)))

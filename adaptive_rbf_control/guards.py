@@ -10,11 +10,12 @@ its watchdog (:class:`Watchdog`) trips if no valid one comes for too long.
 The checks take plain sequences (a message's ``name`` list and its float64 arrays), so they
 are tested without ROS; each ``problem`` returns None for a valid message or a one-line reason
 saying what is wrong and what is expected. They run on every message, so what can be is worked
-out once, at construction (a few microseconds a message).
+out once, at construction (a few microseconds a message). `Throttle` paces the log lines of
+refusals; `Status` is a node's diagnostics as plain data (the loop cores return one).
 """
 
 import math
-from typing import Optional, Sequence
+from typing import NamedTuple, Optional, Sequence, Tuple
 
 from adaptive_rbf_control.timebase import NS_PER_S
 
@@ -227,3 +228,30 @@ class Watchdog:
         if self.last_fed_ns is None:
             return math.inf
         return (now_ns - self.last_fed_ns) / NS_PER_S
+
+
+class Throttle:
+    """Say when something (a log line) is due again, at most once per ``period_ns``."""
+
+    def __init__(self, period_ns: int) -> None:
+        self.period_ns = period_ns
+        self._last_ns: Optional[int] = None
+
+    def due(self, now_ns: int) -> bool:
+        """Return True, and start a new period, when ``period_ns`` has passed since the last."""
+        if self._last_ns is not None and now_ns - self._last_ns < self.period_ns:
+            return False
+        self._last_ns = now_ns
+        return True
+
+
+#: Diagnostic levels, as diagnostic_msgs/DiagnosticStatus numbers them.
+OK, WARN, ERROR = 0, 1, 2
+
+
+class Status(NamedTuple):
+    """A node's status, as plain data: a level (`OK`, `WARN`, `ERROR`), a message, key/values."""
+
+    level: int
+    message: str
+    entries: Tuple[Tuple[str, str], ...]

@@ -36,6 +36,7 @@ from adaptive_rbf_control.config import check_parameter_files, ConfigError, read
 from adaptive_rbf_control.parameters import ParameterSpec
 from adaptive_rbf_control.timebase import NS_PER_S
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
@@ -50,6 +51,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 import yaml
 
 
@@ -428,3 +430,26 @@ def run(node_factory: Callable[[], Node], name: str,
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def diagnostic_array(status, name: str, hardware_id: str, stamp: Time) -> DiagnosticArray:
+    """Return a core's status (a :class:`adaptive_rbf_control.guards.Status`) as a message."""
+    return DiagnosticArray(header=Header(stamp=stamp), status=[DiagnosticStatus(
+        level=bytes([status.level]), name=name, message=status.message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=key, value=value) for key, value in status.entries])])
+
+
+def log(node: Node, severity: str, text: str) -> None:
+    """
+    Log ``text`` at ``severity`` (``'info'``, ``'warning'``, ``'error'``) on a core's behalf.
+
+    One call site per severity: rclpy refuses a call site whose severity changes.
+    """
+    logger = node.get_logger()
+    if severity == 'info':
+        logger.info(text)
+    elif severity == 'warning':
+        logger.warning(text)
+    else:
+        logger.error(text)

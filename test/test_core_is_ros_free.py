@@ -14,7 +14,8 @@ CORE = ('adaptive_rbf_control.rbf', 'adaptive_rbf_control.filtered_error',
         'adaptive_rbf_control.factory', 'adaptive_rbf_control.offline',
         'adaptive_rbf_control.guards', 'adaptive_rbf_control.recording',
         'adaptive_rbf_control.figures', 'adaptive_rbf_control.paper',
-        'adaptive_rbf_control.replay', 'adaptive_rbf_control.cdr', 'plant_sims',
+        'adaptive_rbf_control.replay', 'adaptive_rbf_control.cdr', 'adaptive_rbf_control.loop',
+        'plant_sims', 'plant_sims.simulation',
         'plant_sims.integrator', 'plant_sims.disturbances', 'plant_sims.benchmark',
         'plant_sims.mems', 'plant_sims.two_link')
 

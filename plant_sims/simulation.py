@@ -1,0 +1,306 @@
+"""
+The simulator's loop apart from ROS: what a simulator node decides (ROS-free).
+
+The node decodes each ``effort`` (:mod:`adaptive_rbf_control.cdr`) and hands it to a
+`SimulationLoop` with a monotonic clock's integer nanoseconds; the loop steps the plant in
+lockstep (one period per effort) or in wall time, watches the effort, and publishes, logs and
+reports through the node's `SimulationOutputs`::
+
+    loop = SimulationLoop(values, 'benchmark', outputs=node, make_writer=writer_factory,
+                          clock_ns=node_clock_ns)
+    loop.on_effort(cdr.joint_state(data), time.monotonic_ns())
+
+The design is in docs/DESIGN.md, "Control loop".
+"""
+
+import time
+from typing import Callable, Mapping, Optional, Protocol
+
+from adaptive_rbf_control import cdr, guards, timebase
+from adaptive_rbf_control.guards import ERROR, OK, Status, WARN
+import numpy as np
+from plant_sims import make_plant, make_simulator
+from plant_sims.base import PlantOutOfRange
+
+#: Lockstep: longest wait for a subscriber of ``state`` before step 0 is published anyway.
+START_WAIT_S = 5.0
+#: Lockstep: the pending step is published again after this much wall time without effort.
+REPUBLISH_S = 0.5
+#: Wall time: most periods integrated in one go to catch up with the clock.
+MAX_CATCH_UP = 5
+#: Refused efforts are logged at most this often (rclpy's logger costs about 0.5 ms a call).
+REFUSAL_LOG_PERIOD_S = 1.0
+
+__all__ = ['MAX_CATCH_UP', 'REPUBLISH_S', 'SimulationLoop', 'SimulationOutputs',
+           'START_WAIT_S']
+
+
+def _ns(seconds: float) -> int:
+    return round(seconds * timebase.NS_PER_S)
+
+
+class SimulationOutputs(Protocol):
+    """What a `SimulationLoop` asks of its node: publish, log, report."""
+
+    def publish_state(self) -> None:
+        """Publish the state writer's current bytes on ``state``."""
+
+    def publish_clock(self, t_ns: int) -> None:
+        """Publish ``/clock`` at ``t_ns`` (lockstep)."""
+
+    def log(self, severity: str, text: str) -> None:
+        """Log ``text`` at ``severity``: ``'info'``, ``'warning'`` or ``'error'``."""
+
+    def report(self) -> None:
+        """Publish the diagnostics now (an event: the watchdog tripped or cleared)."""
+
+
+class SimulationLoop:
+    """
+    One plant of :mod:`plant_sims` stepped for the loop, in lockstep or wall time.
+
+    Parameters
+    ----------
+    values : dict
+        The simulator's parameters (:data:`adaptive_rbf_control.parameters.SIMULATOR`).
+    plant_name : str
+        The plant (:func:`plant_sims.make_plant`).
+    outputs : SimulationOutputs
+        The node: publishes, logs, reports.
+    make_writer : callable
+        ``make_writer(names, position=0, velocity=0, effort=0)``: a JointState writer with
+        ``views`` and ``set_stamp(t_ns)``.
+    clock_ns : callable
+        The node's clock (ROS time) in integer nanoseconds: wall-time states are stamped on it.
+    now_ns : int, optional
+        A monotonic clock's time now (default ``time.monotonic_ns()``).
+
+    Raises
+    ------
+    ValueError
+        An initial state or disturbance the plant refuses.
+
+    """
+
+    def __init__(self, values: Mapping, plant_name: str, outputs: SimulationOutputs,
+                 make_writer: Callable, clock_ns: Callable[[], int],
+                 now_ns: Optional[int] = None) -> None:
+        self.values = dict(values)
+        self.plant = plant = make_plant(plant_name)
+        self.simulator = make_simulator(values, plant)
+        self._outputs = outputs
+        self._clock_ns = clock_ns
+        self.period_ns = self.simulator.period_ns
+        self.watchdog = guards.Watchdog(_ns(values['effort_timeout_s']))
+        self._effort_check = guards.EffortCheck(plant.input_names)
+        self.hold = values['safe_effort'] == 'hold'
+        self.lockstep = values['lockstep']
+        self._start_subscribers = values['start_subscribers']
+        self._clock_steps = max(1, round(values['rate_hz'] / values['clock_rate_hz']))
+        self.rejected_efforts = 0
+        self.last_rejection = ''
+        self._refusal_log = guards.Throttle(_ns(REFUSAL_LOG_PERIOD_S))
+        self.safe_periods = 0
+        n_joints = len(plant.joint_names)
+        self.state_out = make_writer(plant.joint_names, position=n_joints, velocity=n_joints,
+                                     effort=plant.n_inputs)
+        self._position, self._velocity, self._applied = self.state_out.views
+        self.latest = np.zeros(plant.n_inputs)  # wall time: the effort applied next
+        self._latest_ns = -1  # stamp of the state the latest effort was computed from
+        self._published_ns = -2  # stamp of the latest state published after the start
+        self._stamp_ns = 0  # stamp of the latest state published
+        self._waiting = False
+        self.late_efforts = 0
+        self.periods = 0
+        self._have_effort = False
+        self.failed = False
+        self.started = False
+        self._start_ns: Optional[int] = None
+        self._created_ns = time.monotonic_ns() if now_ns is None else now_ns
+        self._sent_ns = self._created_ns  # when a state was published last (monotonic)
+
+    # ------------------------------------------------------------------ publishing
+    def _publish_step(self, now_ns: int, clock: bool = False) -> None:
+        """Publish the state of the current step and, when due or ``clock``, /clock: t_k."""
+        t_ns = self.simulator.t_ns
+        self._publish_state(t_ns, now_ns)
+        if clock or not self.simulator.step_index % self._clock_steps:
+            self._outputs.publish_clock(t_ns)
+
+    def _publish_state(self, stamp_ns: int, now_ns: int) -> None:
+        position, velocity = self.simulator.joint_state()
+        self._position[:] = position
+        self._velocity[:] = velocity
+        # Stamps never go back (receivers refuse that): the instant of t_0 lies half a period
+        # before the first tick that integrates, which can precede the last state at rest.
+        stamp_ns = max(stamp_ns, self._stamp_ns)
+        self._stamp_ns = stamp_ns
+        self.state_out.set_stamp(stamp_ns)
+        self._outputs.publish_state()
+        self._sent_ns = now_ns
+
+    # ------------------------------------------------------------------ efforts
+    def refuse(self, problem: str, now_ns: int) -> None:
+        """Count and log (at most once a second) a refused effort; it is dropped."""
+        if self.failed:
+            return
+        self.rejected_efforts += 1
+        self.last_rejection = problem
+        if self._refusal_log.due(now_ns):
+            self._outputs.log('error', 'effort refused: %s (%d so far)' % (
+                problem, self.rejected_efforts))
+
+    def _effort_of(self, msg: cdr.JointStateSample, now_ns: int) -> Optional[np.ndarray]:
+        """Return the message's effort, or None (counted, and say why) if it does not fit."""
+        problem = self._effort_check.problem(msg.name, msg.effort)
+        if problem is not None:
+            self.refuse(problem, now_ns)
+            return None
+        episode_ns = self.watchdog.feed(now_ns)
+        if episode_ns is not None:
+            self._outputs.log('info', 'effort again after %.3f s without: applying it' % (
+                episode_ns / timebase.NS_PER_S))
+            self._outputs.report()
+        return np.array(msg.effort)
+
+    def _advance(self, effort: np.ndarray) -> bool:
+        """Integrate one period; on leaving the valid region, stop the simulation."""
+        try:
+            self.simulator.advance(effort)
+        except PlantOutOfRange as error:
+            self.failed = True
+            self._outputs.log('error', 'simulation stopped: %s' % error)
+            return False
+        return True
+
+    def on_effort(self, msg: cdr.JointStateSample, now_ns: int) -> None:
+        """Take an ``effort``: in lockstep, step with it if it answers the pending step."""
+        if self.failed:
+            return
+        if self.lockstep:
+            if msg.sec * timebase.NS_PER_S + msg.nanosec != self.simulator.t_ns:
+                return  # an effort for an earlier step, sent again
+            effort = self._effort_of(msg, now_ns)
+            if effort is None or not self._advance(effort):
+                return
+            self._applied[:] = effort
+            self._publish_step(now_ns)
+            return
+        effort = self._effort_of(msg, now_ns)
+        if effort is None:
+            return
+        self.latest[:] = effort
+        self._latest_ns = msg.sec * timebase.NS_PER_S + msg.nanosec
+        self._have_effort = True
+        if self._waiting and self._latest_ns == self._published_ns:
+            self._waiting = False
+            self._step_wall(now_ns)
+
+    # ------------------------------------------------------------------ lockstep
+    def watch(self, now_ns: int, subscribers: int) -> None:
+        """
+        Lockstep: publish step 0 once someone listens; re-send a step nobody answered.
+
+        ``subscribers`` is how many subscriptions ``state`` has.
+        """
+        if self.failed:
+            return
+        if not self.started:
+            if (subscribers >= self._start_subscribers
+                    or now_ns - self._created_ns > _ns(START_WAIT_S)):
+                self.started = True
+                self.watchdog.feed(now_ns)  # armed: step 0 awaits its effort
+                self._publish_step(now_ns, clock=True)
+            return
+        if self.watchdog.check(now_ns):
+            self._outputs.log('warning', 'no effort for step %d (t = %.6f s) for %g s: '
+                              'lockstep waits for it' % (
+                                  self.simulator.step_index, self.simulator.t,
+                                  self.watchdog.timeout_ns / timebase.NS_PER_S))
+            self._outputs.report()
+        if now_ns - self._sent_ns > _ns(REPUBLISH_S):
+            self._publish_step(now_ns, clock=True)
+
+    # ------------------------------------------------------------------ wall time
+    def on_wall_tick(self, now_ns: int) -> None:
+        """Wall time: integrate the period due (waiting for its effort until the next tick)."""
+        if self.failed or not self._have_effort:
+            self._publish_state(self._clock_ns(), now_ns)  # at rest, t = 0
+            return
+        tripped = self.watchdog.check(now_ns)
+        if tripped and not self.hold:
+            self.latest[:] = 0.0
+        if self._start_ns is None:
+            # t = 0 half a period before this tick: a later tick's jitter (under half a
+            # period) then never changes which period is due.
+            self._start_ns = now_ns - self.period_ns // 2
+        elif self.watchdog.tripped:
+            self._waiting = False  # no effort is on its way: integrate the safe one at once
+        elif self._waiting:
+            self._waiting = False  # the deadline: go on with the latest effort
+            self.late_efforts += 1
+        elif self._latest_ns != self._published_ns:
+            self._waiting = True  # the effort of the latest state is still on its way
+            return
+        self._step_wall(now_ns)
+        if tripped:  # reported after the step: logging takes longer than a period
+            self._outputs.log('warning', 'no effort for %g s: integrating %s effort %s until '
+                              'one comes' % (self.watchdog.timeout_ns / timebase.NS_PER_S,
+                                             'the last' if self.hold else 'zero',
+                                             self.latest.tolist()))
+            self._outputs.report()
+
+    def _step_wall(self, now_ns: int) -> None:
+        """Integrate the periods due by the wall clock and publish the state."""
+        stamp_ns = self._clock_ns()
+        due = (now_ns - self._start_ns) // self.period_ns
+        behind = due - self.simulator.step_index
+        if behind > MAX_CATCH_UP:
+            self._start_ns += (behind - MAX_CATCH_UP) * self.period_ns
+            behind = MAX_CATCH_UP
+        for _ in range(behind):
+            if not self._advance(self.latest):
+                return
+        self.periods += max(behind, 0)
+        if self.watchdog.tripped:
+            self.safe_periods += max(behind, 0)
+        self._applied[:] = self.latest
+        # Stamp the instant the state is of (t_k), not the moment it is sent.
+        stamp_ns -= now_ns - (self._start_ns + self.simulator.t_ns)
+        self._publish_state(stamp_ns, now_ns)
+        self._published_ns = self._stamp_ns
+
+    # ------------------------------------------------------------------ reports
+    def diagnostics(self, now_ns: int) -> Status:
+        """Return the simulation's status: the effort watchdog, refusals."""
+        level, message = OK, 'running'
+        silence = self.watchdog.age_s(now_ns)
+        if self.failed:
+            level, message = ERROR, 'stopped: the plant left its valid region'
+        elif self.watchdog.tripped and self.lockstep:
+            level, message = WARN, 'no effort for %.3f s: waiting at step %d' % (
+                silence, self.simulator.step_index)
+        elif self.watchdog.tripped:
+            level, message = ERROR, 'no effort for %.3f s: integrating the safe effort (%s)' % (
+                silence, self.values['safe_effort'])
+        elif not (self.started or self._have_effort):
+            level, message = WARN, 'waiting for the controller'
+        entries = (
+            ('mode', 'lockstep' if self.lockstep else 'wall'),
+            ('t', '%.6f' % self.simulator.t), ('steps', str(self.simulator.step_index)),
+            ('effort_timeouts', str(self.watchdog.episodes)),
+            ('safe_periods', str(self.safe_periods)),
+            ('rejected_efforts', str(self.rejected_efforts)),
+            ('last_rejection', self.last_rejection),
+            ('late_efforts', str(self.late_efforts)),
+            ('since_effort_s', '%.6f' % silence),
+            ('safe_effort', self.values['safe_effort']),
+        )
+        return Status(level, message, entries)
+
+    def summary(self) -> Optional[str]:
+        """Return how many wall-time periods had the effort of their own state (or None)."""
+        if self.lockstep or not self.periods:
+            return None
+        return '%d of %d periods integrated with the effort of their own state; %d ' \
+            'late_efforts' % (self.periods - self.late_efforts, self.periods, self.late_efforts)

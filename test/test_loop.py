@@ -1,0 +1,442 @@
+"""The controller's loop core without ROS: references, ticks, watchdog, gains, diagnostics."""
+
+import math
+
+from adaptive_rbf_control import cdr, parameters
+from adaptive_rbf_control.loop import (ControllerLoop, EFFORT_INTERNAL, ERROR, GainSwap,
+                                       LOOP_INTERNALS, OK, ReferenceHold, SafeEffort,
+                                       TaylorShift, TickClock, WARN)
+from adaptive_rbf_control.timebase import NS_PER_S
+import numpy as np
+import pytest
+
+try:
+    from adaptive_rbf_control.cdr import JointStateWriter as make_writer
+except ImportError:  # before the codec's writer: rclpy's serialization, no DDS
+    from adaptive_rbf_control.ros_common import joint_state_serialized as make_writer
+
+PERIOD_NS = 1_000_000  # 1 kHz, the default rate
+TIMEOUT_NS = 20_000_000  # state_timeout_s 0.02
+
+
+class Outputs:
+    """The node's side of the loop: every effort and internals published, logs, reports."""
+
+    def __init__(self) -> None:
+        self.loop = None
+        self.efforts = []
+        self.internals = []
+        self.logs = []
+        self.reports = 0
+
+    def publish_effort(self) -> None:
+        self.efforts.append(cdr.joint_state(bytes(self.loop.effort_out.buffer)))
+
+    def publish_internals(self) -> None:
+        self.internals.append(cdr.joint_state(bytes(self.loop.internals_out.buffer)))
+
+    def log(self, severity: str, text: str) -> None:
+        self.logs.append((severity, text))
+
+    def report(self) -> None:
+        self.reports += 1
+
+
+def make_loop(sim_time=False, now_ns=0, **overrides):
+    values = parameters.defaults(parameters.CONTROLLER)
+    values.update(overrides)
+    outputs = Outputs()
+    loop = ControllerLoop(values, sim_time, outputs, make_writer, now_ns=now_ns)
+    outputs.loop = loop
+    return loop, outputs
+
+
+def state(t_ns, x=0.1, v=0.0, names=('x',)):
+    sec, nanosec = divmod(t_ns, NS_PER_S)
+    return cdr.JointStateSample(sec, nanosec, names, (x,) * len(names), (v,) * len(names), ())
+
+
+def point(y=0.2, dy=0.0, ddy=0.0):
+    return ((y,), (dy,), (ddy,), ())
+
+
+def reference(t_ns, *points, step_ns=PERIOD_NS):
+    points = points or (point(),)
+    sec, nanosec = divmod(t_ns, NS_PER_S)
+    return cdr.TrajectorySample(sec, nanosec, ('x',), points,
+                                tuple(k * step_ns for k in range(len(points))))
+
+
+def internal(outputs, name, index=-1):
+    message = outputs.internals[index]
+    return message.position[message.name.index(name)]
+
+
+class Spy:
+    """A controller standing in for the law, recording the calls it gets."""
+
+    def __init__(self, controller, fail=False):
+        self._controller = controller
+        self.calls = []
+        self.fail = fail
+
+    def __getattr__(self, name):
+        return getattr(self._controller, name)
+
+    def set_gains(self, gains):
+        self.calls.append('set_gains')
+        self._controller.set_gains(gains)
+
+    def reset(self):
+        self.calls.append('reset')
+        self._controller.reset()
+
+    def step(self, *args):
+        self.calls.append('step')
+        if self.fail:
+            raise ValueError('g(x) = 0')
+        return self._controller.step(*args)
+
+
+class Recorded:
+    """A controller that only records set_gains and reset."""
+
+    def __init__(self):
+        self.calls = []
+
+    def set_gains(self, value):
+        self.calls.append('set_gains')
+
+    def reset(self):
+        self.calls.append('reset')
+
+
+# ---------------------------------------------------------------------- Taylor shift
+@pytest.mark.parametrize('order', [0, 1, 2, 3])
+@pytest.mark.parametrize('shift_ns', [0, 250_000, -400_000, 3_000_000])
+def test_taylor_shift_is_exact_for_a_polynomial_of_the_order(order, shift_ns):
+    coefficients = [0.3, -1.2, 2.5, 0.7][:order + 1]  # y(t) = sum c_j t^j
+
+    def derivative(k, t):
+        return sum(c * math.factorial(j) / math.factorial(j - k) * t ** (j - k)
+                   for j, c in enumerate(coefficients) if j >= k)
+
+    t0 = 0.2
+    fields = tuple((derivative(k, t0),) if k <= order else () for k in range(4))
+    moved = TaylorShift(1).array(fields, shift_ns)
+    assert moved.shape == (1, order + 1)
+    expected = [derivative(k, t0 + shift_ns / NS_PER_S) for k in range(order + 1)]
+    np.testing.assert_allclose(moved[0], expected, rtol=1e-12, atol=1e-12)
+    if shift_ns == 0:
+        assert moved[0].tolist() == [f[0] for f in fields[:order + 1]]  # copied as is
+
+
+# ---------------------------------------------------------------------- reference hold
+def test_references_are_held_by_instant_and_dropped_once_passed():
+    hold = ReferenceHold(TaylorShift(1), by_instant=True)
+    first = hold.add(10, (0, 5, 10), (point(1.0), point(2.0), point(3.0)))
+    assert first == 10 and hold.point == point(1.0) and hold.point_ns == 10
+    assert list(hold.held) == [10, 15, 20]
+    assert hold.held[15].tolist() == [[2.0, 0.0, 0.0]]
+    # Sent again (the simulator re-sent a step): points held or passed are kept as they were.
+    hold.add(15, (0, 5, 10), (point(9.0), point(9.0), point(4.0)))
+    assert list(hold.held) == [10, 15, 20, 25]
+    assert hold.held[15].tolist() == [[2.0, 0.0, 0.0]]
+    assert hold.drop_before(20) is True
+    assert list(hold.held) == [20, 25]
+    assert hold.drop_before(22) is False
+    hold.clear()
+    assert hold.held == {} and hold.point is None and hold.point_ns == -1
+    hold.add(0, (0,), (point(5.0),))  # after clear, any instant again
+    assert list(hold.held) == [0]
+
+
+@pytest.mark.parametrize('by_instant, max_points, kept', [(True, 2, [20, 30]),
+                                                          (False, 2, [])])
+def test_reference_hold_keeps_at_most_max_points(by_instant, max_points, kept):
+    hold = ReferenceHold(TaylorShift(1), by_instant=by_instant, max_points=max_points)
+    hold.add(10, (0, 10, 20), (point(), point(), point()))
+    assert list(hold.held) == kept
+
+
+def test_latest_point_moved_to_the_states_instant():
+    hold = ReferenceHold(TaylorShift(1), by_instant=False)
+    hold.add(1_000_000, (0,), (point(1.0, 2.0, 4.0),))
+    moved = hold.moved_to(1_500_000)  # 0.5 ms later
+    np.testing.assert_allclose(moved[0], [1.0 + 2.0 * 5e-4 + 4.0 * 5e-4 ** 2 / 2,
+                                          2.0 + 4.0 * 5e-4, 4.0])
+
+
+# ---------------------------------------------------------------------- tick clock
+@pytest.mark.parametrize('interval, missed, late', [
+    (1.0, 0, 0), (1.4, 0, 0), (1.5, 1, 0), (1.6, 1, 1), (2.0, 1, 1), (3.0, 2, 1),
+    (0.5, 0, 0)])
+def test_tick_clock_counts_missed_and_late_ticks(interval, missed, late):
+    clock = TickClock(PERIOD_NS)
+    assert clock.tick(5 * PERIOD_NS) == PERIOD_NS / NS_PER_S  # first: the nominal dt
+    t_ns = 5 * PERIOD_NS + round(interval * PERIOD_NS)
+    assert clock.tick(t_ns) == round(interval * PERIOD_NS) / NS_PER_S
+    assert (clock.ticks, clock.missed, clock.late) == (2, missed, late)
+    clock.restart()
+    assert clock.tick(t_ns + 10 * PERIOD_NS) == PERIOD_NS / NS_PER_S
+    assert (clock.ticks, clock.missed, clock.late) == (3, missed, late)
+
+
+# ---------------------------------------------------------------------- safe effort
+@pytest.mark.parametrize('low, high, zero', [([-1.0], [1.0], [0.0]), ([0.5], [2.0], [0.5]),
+                                             ([-3.0], [-1.0], [-1.0]),
+                                             ([-1.0, 0.2], [1.0, 1.0], [0.0, 0.2])])
+@pytest.mark.parametrize('hold', [False, True])
+def test_safe_effort_is_zero_within_the_limits_or_the_last_one(low, high, zero, hold):
+    safe = SafeEffort(np.array(low), np.array(high), hold)
+    assert safe.effort.tolist() == zero  # hold before any effort: zero
+    safe.record(np.full(len(low), 5.0))
+    assert safe.effort.tolist() == ([5.0] * len(low) if hold else zero)
+    safe.limit(np.full(len(low), -2.0), np.full(len(low), 2.0))
+    assert safe.effort.tolist() == ([2.0] * len(low) if hold else [0.0] * len(low))
+
+
+# ---------------------------------------------------------------------- gain swap
+@pytest.mark.parametrize('gains, reset, calls', [(None, True, ['reset']),
+                                                 ('g', False, ['set_gains']),
+                                                 ('g', True, ['set_gains', 'reset'])])
+def test_gain_swap_installs_what_waits_all_at_once(gains, reset, calls):
+    swap, controller = GainSwap(), Recorded()
+    assert not swap.due
+    if gains is not None:
+        swap.propose(gains)
+    if reset:
+        swap.request_reset()
+    assert swap.due
+    assert swap.apply(controller) is (gains is not None)
+    assert controller.calls == calls and not swap.due
+    swap.apply(controller)
+    assert controller.calls == calls  # nothing twice
+
+
+# ---------------------------------------------------------------------- the loop
+def test_internals_names_and_order():
+    loop, _ = make_loop()
+    n = len(loop.controller.internal_names)
+    assert loop.internal_names[n:] == LOOP_INTERNALS + (EFFORT_INTERNAL % 'u',)
+
+
+@pytest.mark.parametrize('reference_first', [False, True])
+def test_lockstep_tick_uses_the_reference_held_for_the_states_instant(reference_first):
+    loop, out = make_loop(sim_time=True, trigger='state')
+    t_ns = 3 * PERIOD_NS
+    messages = [lambda: loop.on_state(state(t_ns), t_ns, 0),
+                lambda: loop.on_reference(reference(t_ns - PERIOD_NS, point(0.5), point(0.2),
+                                                    point(0.9)), t_ns, 0)]
+    for deliver in (messages[::-1] if reference_first else messages):
+        deliver()
+    assert len(out.efforts) == 1 and len(out.internals) == 1
+    assert (out.efforts[0].sec, out.efforts[0].nanosec) == (0, t_ns)
+    assert internal(out, 'e') == pytest.approx(0.2 - 0.1)  # e = y_d - y at t_ns: not 0.5
+    assert internal(out, 'dt') == PERIOD_NS / NS_PER_S
+    assert internal(out, EFFORT_INTERNAL % 'u') == out.efforts[0].effort[0]
+    # The simulator sends the step again: the same effort, not computed twice.
+    loop.on_state(state(t_ns), t_ns, 0)
+    assert len(out.internals) == 1 and out.efforts[1] == out.efforts[0]
+
+
+def test_wall_time_reference_is_moved_to_the_states_instant():
+    loop, out = make_loop(trigger='state')
+    loop.on_reference(reference(1_000_000, point(0.2, 10.0)), 2_000_000, 0)
+    loop.on_state(state(1_500_000), 2_000_000, 0)
+    assert internal(out, 'e') == pytest.approx(0.2 + 10.0 * 5e-4 - 0.1)
+
+
+def test_wall_time_state_waits_for_a_reference_not_older_than_it():
+    loop, out = make_loop(trigger='state')
+    loop.on_state(state(2_000_000), 2_000_000, 0)
+    assert out.efforts == []
+    loop.on_reference(reference(1_000_000), 2_000_000, 0)  # older: no tick on the reference
+    assert out.efforts == []
+    loop.on_reference(reference(2_000_000), 2_000_000, 0)
+    assert len(out.efforts) == 1
+
+
+def run_timer(loop, out, ticks, start_ns=0, now_ns=None):
+    """Feed state and reference, then tick the timer, every period; return the last time."""
+    t_ns = start_ns
+    for _ in range(ticks):
+        loop.on_state(state(t_ns), t_ns, t_ns if now_ns is None else now_ns)
+        loop.on_reference(reference(t_ns), t_ns, t_ns if now_ns is None else now_ns)
+        loop.on_timer(t_ns, t_ns if now_ns is None else now_ns)
+        t_ns += PERIOD_NS
+    return t_ns
+
+
+def test_timer_ticks_count_dt_and_missed_ticks():
+    loop, out = make_loop()
+    t_ns = run_timer(loop, out, 3)
+    loop.on_timer(t_ns + 2 * PERIOD_NS, t_ns)  # two periods late: 2 missed, 1 late
+    assert [internal(out, 'dt', k) for k in range(4)] == [1e-3, 1e-3, 1e-3, 3e-3]
+    assert (internal(out, 'missed_ticks'), internal(out, 'late_ticks')) == (2.0, 1.0)
+
+
+@pytest.mark.parametrize('safe_effort', ['zero', 'hold'])
+def test_watchdog_trip_publishes_the_safe_effort_and_forgets_the_time_base(safe_effort):
+    loop, out = make_loop(safe_effort=safe_effort, effort_min=[-0.5], effort_max=[0.5])
+    t_ns = run_timer(loop, out, 5)
+    computed = out.efforts[-1].effort
+    ticks = len(out.internals)
+    late_ns = t_ns + TIMEOUT_NS + PERIOD_NS
+    loop.on_timer(late_ns, late_ns)  # nothing came for longer than the timeout
+    assert len(out.internals) == ticks  # no tick computed: adaptation frozen
+    expected = computed if safe_effort == 'hold' else (0.0,)
+    assert out.efforts[-1].effort == expected
+    assert abs(expected[0]) <= 0.5
+    assert [severity for severity, _ in out.logs] == ['warning', 'warning']
+    assert 'no valid state for 0.02 s: publishing the safe effort (%s)' % safe_effort in (
+        out.logs[0][1])
+    assert out.reports == 2
+    assert loop.references.point is None and loop.references.held == {}
+    status = loop.diagnostics(late_ns, late_ns)
+    assert status.level == ERROR
+    assert status.message.startswith('no valid state or reference for 0.02')
+    assert status.message.endswith('safe effort (%s), adaptation frozen' % safe_effort)
+    loop.on_timer(late_ns + PERIOD_NS, late_ns + PERIOD_NS)  # still stale: safe effort again
+    assert out.efforts[-1].effort == expected and len(out.internals) == ticks
+    # Valid input again, even stamped before the last one (a restarted simulator): resumes
+    # at once, with the nominal dt.
+    again_ns = late_ns + 2 * PERIOD_NS
+    loop.on_state(state(0), 0, again_ns)
+    loop.on_reference(reference(0), 0, again_ns)
+    resumed = [text.split(' again')[0] for _, text in out.logs[2:]]
+    assert resumed == ['valid state', 'valid reference']
+    assert out.reports == 4
+    loop.on_timer(again_ns, again_ns)
+    assert len(out.internals) == ticks + 1 and internal(out, 'dt') == PERIOD_NS / NS_PER_S
+    assert loop.diagnostics(again_ns, again_ns).level == OK
+    entries = dict(loop.diagnostics(again_ns, again_ns).entries)
+    assert (entries['state_timeouts'], entries['reference_timeouts']) == ('1', '1')
+
+
+def test_no_safe_effort_before_the_first_tick_nor_in_simulated_time():
+    loop, out = make_loop()
+    loop.on_state(state(0), 0, 0)  # a state, but no reference: no tick yet
+    loop.watch(TIMEOUT_NS + 1)
+    assert out.efforts == [] and 'no effort computed yet' in out.logs[0][1]
+    loop, out = make_loop(sim_time=True, trigger='state')
+    loop.on_state(state(0), 0, 0)
+    loop.on_reference(reference(0), 0, 0)
+    assert len(out.efforts) == 1
+    loop.watch(TIMEOUT_NS + 1)
+    assert len(out.efforts) == 1 and 'simulated time' in out.logs[0][1]
+    status = loop.diagnostics(TIMEOUT_NS + 1, 0)
+    assert status.level == WARN and status.message.endswith(': waiting')
+    # The step computed is remembered across the trip: sent again, answered, not computed.
+    loop.on_state(state(0), 0, TIMEOUT_NS + 2)
+    assert len(out.efforts) == 2 and len(out.internals) == 1
+
+
+def test_gains_are_swapped_all_together_at_the_next_tick():
+    loop, out = make_loop()
+    spy = loop.controller = Spy(loop.controller)
+    t_ns = run_timer(loop, out, 1)
+    assert loop.set_parameters([('kv', 30.0), ('lambda', [3.0]), ('not_mine', 1)]) is None
+    assert loop.set_parameters([('G', 2.0)]) is None
+    assert spy.calls == ['step'] and loop.values['kv'] == 30.0
+    assert loop.request_reset() == 'the initial weights are restored at the next tick'
+    run_timer(loop, out, 2, start_ns=t_ns)
+    assert spy.calls == ['step', 'set_gains', 'reset', 'step', 'step']
+    gains = spy._controller.gains
+    assert (gains.kv, list(gains.lambdas)) == (30.0, [3.0])
+
+
+@pytest.mark.parametrize('law, change, reason', [
+    ('theorem2', ('kv', -1.0), 'kv'), ('theorem2', ('kv', 1), 'kv'),
+    ('theorem2', ('F', 0.0), 'F'), ('lqr', ('kv', 30.0), 'law lqr designs its gain once')])
+def test_a_rejected_change_leaves_everything_as_it_was(law, change, reason):
+    loop, out = make_loop(law=law)
+    values = dict(loop.values)
+    message = loop.set_parameters([('lambda', [3.0]), change])
+    assert message is not None and reason in message
+    assert loop.values == values and not loop.swap.due
+
+
+def test_a_change_of_effort_limits_moves_the_safe_effort_at_the_next_tick():
+    loop, out = make_loop(effort_min=[-1.0], effort_max=[1.0])
+    assert loop.set_parameters([('effort_min', [0.5]), ('effort_max', [2.0])]) is None
+    assert loop.safe.effort.tolist() == [0.0]
+    run_timer(loop, out, 1)
+    assert loop.safe.effort.tolist() == [0.5]
+
+
+def test_a_refused_tick_sends_the_safe_effort_and_counts():
+    loop, out = make_loop()
+    loop.controller = Spy(loop.controller, fail=True)
+    run_timer(loop, out, 2)
+    assert out.efforts[-1].effort == (0.0,)
+    assert math.isnan(internal(out, 'e'))
+    assert out.logs == [('warning', 'tick refused, safe effort sent: g(x) = 0 '
+                         '(1 refused so far)')]  # the second, within 1 s, not logged
+    status = loop.diagnostics(2 * PERIOD_NS, 2 * PERIOD_NS)
+    assert (status.level, status.message) == (ERROR, '2 ticks refused (non-finite or '
+                                                     'malformed input)')
+
+
+@pytest.mark.parametrize('message, problem', [
+    (state(0, names=('y',)), "state names ['y'] are not the joints ['x']"),
+    (state(0, x=math.nan), 'NaN'),
+    (state(NS_PER_S), 'ahead of the clock')])
+def test_refused_states_are_counted_logged_once_a_second_and_dropped(message, problem):
+    loop, out = make_loop()
+    for now_ns in (0, NS_PER_S // 2, NS_PER_S):
+        loop.on_state(message, 0, now_ns)
+    assert loop.state is None and loop.rejected_messages == {'state': 3, 'reference': 0}
+    assert len(out.logs) == 2 and problem in out.logs[0][1]
+    assert out.logs[1][1].endswith('(3 refused so far)')
+    status = loop.diagnostics(NS_PER_S, 0, periodic=False)  # leaves the window open
+    assert status.level == WARN and status.message == 'waiting for state and reference'
+    run_timer(loop, out, 1, start_ns=0, now_ns=NS_PER_S)
+    assert internal(out, 'rejected_messages') == 3.0
+    status = loop.diagnostics(NS_PER_S, 0)
+    assert status.level == WARN and status.message.startswith('3 messages refused (last: state')
+    assert loop.diagnostics(NS_PER_S, 0).level == OK  # the window closed
+
+
+def test_a_stamp_going_back_is_refused():
+    loop, out = make_loop()
+    loop.on_state(state(5), 10, 0)
+    loop.on_state(state(4), 10, 0)
+    assert loop.state_ns == 5 and 'before the previous message' in loop.last_rejection
+
+
+@pytest.mark.parametrize('feed, message', [((), 'waiting for state and reference'),
+                                           (('state',), 'waiting for reference'),
+                                           (('reference',), 'waiting for state'),
+                                           (('state', 'reference'), 'running')])
+def test_diagnostics_waiting_for_inputs(feed, message):
+    loop, out = make_loop()
+    if 'state' in feed:
+        loop.on_state(state(0), 0, 0)
+    if 'reference' in feed:
+        loop.on_reference(reference(0), 0, 0)
+    status = loop.diagnostics(0, 0)
+    assert status.message == message and status.level == (OK if len(feed) == 2 else WARN)
+
+
+def test_diagnostics_entries_and_the_rate_window():
+    loop, out = make_loop()
+    run_timer(loop, out, 10)
+    loop.on_timer(12 * PERIOD_NS, 0)
+    status = loop.diagnostics(NS_PER_S // 2, 10 * PERIOD_NS)
+    assert (status.level, status.message) == (WARN, '2 ticks missed')
+    entries = dict(status.entries)
+    assert list(entries)[:20] == [
+        'law', 'plant', 'trigger', 'time', 'rate_hz', 'nominal_rate_hz', 'ticks',
+        'missed_ticks', 'late_ticks', 'rejected_ticks', 'rejected_states',
+        'rejected_references', 'last_rejection', 'state_timeouts', 'reference_timeouts',
+        'since_state_s', 'since_reference_s', 'state_age_s', 'compute_time_mean_s',
+        'compute_time_max_s']
+    assert (entries['law'], entries['time'], entries['rate_hz'], entries['ticks']) == (
+        'theorem2', 'wall', '22.0', '11')
+    assert entries['state_age_s'] == '0.001000' and entries['kv'] == '20.0'
+    assert set(list(entries)[20:]) == {
+        name for name, spec in loop.specs.items() if not spec.read_only}
+    assert all(isinstance(value, str) for value in entries.values())
+    status = loop.diagnostics(NS_PER_S, 10 * PERIOD_NS)
+    assert status.level == OK and dict(status.entries)['rate_hz'] == '0.0'
