@@ -32,7 +32,7 @@ LOOP_INTERNALS = ('dt', 'compute_time', 'compute_cpu_time', 'publish_time', 'mis
 #: The internal carrying the effort published on an input (so a watcher needs no ``effort``
 #: subscription of its own: each reader of ``effort`` costs the loop's publish).
 EFFORT_INTERNAL = 'effort_%s'
-#: Refusals are logged at most this often: rclpy's logger costs about 0.5 ms a call.
+#: Refusals are logged at most this often (a flood of them must not slow the loop).
 REFUSAL_LOG_PERIOD_S = 1.0
 #: The most reference points held by instant, and in one message: 1 s at 10 kHz, far beyond
 #: what the stamp check lets through (``stamp_tolerance_s`` ahead of the clock).

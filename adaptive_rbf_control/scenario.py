@@ -56,7 +56,7 @@ from typing import Dict, List, Optional, Sequence
 
 from adaptive_rbf_control import cdr, factory, metrics, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError, load_scenario, Scenario
-from adaptive_rbf_control.nodes.controller import EFFORT_INTERNAL
+from adaptive_rbf_control.loop import EFFORT_INTERNAL
 import numpy as np
 import rclpy
 from rclpy.context import Context

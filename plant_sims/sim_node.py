@@ -72,8 +72,7 @@ class SimulatorNode(Node):
         self._clock_out = ros_common.SerializedMessage(clock, [], clock.clock)
         self._state_pub = self.create_publisher(JointState, 'state', ros_common.PUBLISHER_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        # Raw: read from the bytes (cdr), an effort costs the loop's critical path about 13 us
-        # less than as a message object.
+        # Raw: read from the bytes (cdr), cheaper on the critical path than a message object.
         self.create_subscription(JointState, 'effort', self._on_effort, ros_common.LATEST_QOS,
                                  raw=True)
         steady = ros_common.steady_clock()
@@ -83,8 +82,8 @@ class SimulatorNode(Node):
             self.create_timer(_WATCH_PERIOD_S, self._watch, clock=steady)
         else:
             self.create_timer(period_ns / timebase.NS_PER_S, self._on_wall_tick, clock=steady)
-        # The first log call of a process takes about 50 ms (rclpy's caller lookup fills
-        # inspect's caches): made here, not when the watchdog trips.
+        # The first log call of a process is slow (rclpy's caller lookup fills inspect's
+        # caches): made here, not when the watchdog trips.
         self.get_logger().info('%s, %s at %g Hz; effort watchdog %g s, safe effort %s' % (
             loop.plant.name, 'lockstep' if loop.lockstep else 'wall time', values['rate_hz'],
             values['effort_timeout_s'], values['safe_effort']))

@@ -28,7 +28,7 @@ START_WAIT_S = 5.0
 REPUBLISH_S = 0.5
 #: Wall time: most periods integrated in one go to catch up with the clock.
 MAX_CATCH_UP = 5
-#: Refused efforts are logged at most this often (rclpy's logger costs about 0.5 ms a call).
+#: Refused efforts are logged at most this often (a flood must not slow the loop).
 REFUSAL_LOG_PERIOD_S = 1.0
 
 __all__ = ['MAX_CATCH_UP', 'REPUBLISH_S', 'SimulationLoop', 'SimulationOutputs',

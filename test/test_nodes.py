@@ -15,7 +15,7 @@ import signal
 import time
 
 from adaptive_rbf_control import factory, parameters, ros_common, timebase
-from adaptive_rbf_control.nodes.controller import LOOP_INTERNALS
+from adaptive_rbf_control.loop import LOOP_INTERNALS
 from diagnostic_msgs.msg import DiagnosticArray
 from plant_sims import make_plant
 import pytest

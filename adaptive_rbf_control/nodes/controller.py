@@ -86,8 +86,7 @@ class ControllerNode(Node):
         self._internals_pub = self.create_publisher(JointState, 'controller/internals',
                                                     ros_common.PUBLISHER_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        # Raw: read from the bytes (cdr), a state costs the loop's critical path about 13 us
-        # less than as a message object.
+        # Raw: read from the bytes (cdr), cheaper on the critical path than a message object.
         self.create_subscription(JointState, 'state', self._on_state, ros_common.LATEST_QOS,
                                  raw=True)
         reference_qos = ros_common.LATEST_QOS
@@ -109,8 +108,8 @@ class ControllerNode(Node):
         # while the input is missing, so a steady timer does.
         if values['trigger'] != 'timer' or self._sim_time:
             self.create_timer(timeout_ns / 2 / timebase.NS_PER_S, self._watch, clock=steady)
-        # The first log call of a process takes about 50 ms (rclpy's caller lookup fills
-        # inspect's caches): made here, not when the watchdog trips.
+        # The first log call of a process is slow (rclpy's caller lookup fills inspect's
+        # caches): made here, not when the watchdog trips.
         self.get_logger().info('%s on %s, trigger %s at %g Hz; watchdog %g s, safe effort %s' % (
             values['law'], self._loop.plant.name, values['trigger'], values['rate_hz'],
             values['state_timeout_s'], values['safe_effort']))
