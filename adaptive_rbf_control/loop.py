@@ -333,8 +333,9 @@ class ControllerLoop:
     make_writer : callable
         ``make_writer(names, position=0, velocity=0, effort=0)``: a JointState writer with
         ``buffer``, ``views``, ``offsets`` and ``set_stamp(t_ns)``.
-    specs : mapping of str to ParameterSpec, optional
-        The parameters the node declared (default: every controller parameter).
+    table : sequence of ParameterSpec, optional
+        The parameters the node declared, the ones it may change (default
+        :data:`adaptive_rbf_control.parameters.CONTROLLER`).
     now_ns : int, optional
         A monotonic clock's time now (default ``time.monotonic_ns()``).
 
@@ -351,11 +352,10 @@ class ControllerLoop:
     """
 
     def __init__(self, values: Mapping, sim_time: bool, outputs: LoopOutputs,
-                 make_writer: Callable, specs: Optional[Mapping] = None,
+                 make_writer: Callable, table: Sequence = parameters.CONTROLLER,
                  now_ns: Optional[int] = None) -> None:
         self.values = dict(values)
-        self.specs = dict(specs) if specs is not None else {
-            spec.name: spec for spec in parameters.CONTROLLER}
+        self.specs = {spec.name: spec for spec in table}
         self.plant = plant = factory.make_plant(values['plant'])
         self.controller = factory.make_controller(values, plant)
         # A second controller built the same way: candidate gains are installed in it to run

@@ -65,7 +65,8 @@ class ControllerNode(Node):
 
     def __init__(self, argv: Optional[List[str]] = None) -> None:
         super().__init__('controller')
-        values, sources = ros_common.declare_table(self, parameters.CONTROLLER, argv)
+        table = parameters.CONTROLLER
+        values, sources = ros_common.declare_table(self, table, argv)
         period_ns = timebase.period_ns(values['rate_hz'])
         timeout_ns = round(values['state_timeout_s'] * timebase.NS_PER_S)
         if timeout_ns < 2 * period_ns:
@@ -76,7 +77,7 @@ class ControllerNode(Node):
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
         try:
             self._loop = ControllerLoop(values, self._sim_time, self,
-                                        ros_common.joint_state_serialized)
+                                        ros_common.joint_state_serialized, table)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
         self._effort_out = self._loop.effort_out
