@@ -20,6 +20,7 @@ from typing import Callable, Dict, List, Mapping, Optional, Protocol, Sequence, 
 from adaptive_rbf_control import cdr, factory, guards, parameters, timebase
 from adaptive_rbf_control.guards import ERROR, OK, Status, WARN
 import numpy as np
+from plant_sims import make_plant
 
 #: Appended to the law's internal names in ``controller/internals``, then
 #: :data:`EFFORT_INTERNAL` of each of the plant's inputs. ``compute_time`` is wall time from
@@ -334,8 +335,8 @@ class ControllerLoop:
         ``make_writer(names, position=0, velocity=0, effort=0)``: a JointState writer with
         ``buffer``, ``views``, ``offsets`` and ``set_stamp(t_ns)``.
     table : sequence of ParameterSpec, optional
-        The parameters the node declared, the ones it may change (default
-        :data:`adaptive_rbf_control.parameters.CONTROLLER`).
+        The parameters the node declared, the ones it may change (default: the law's,
+        :func:`adaptive_rbf_control.parameters.law_table`).
     now_ns : int, optional
         A monotonic clock's time now (default ``time.monotonic_ns()``).
 
@@ -352,15 +353,18 @@ class ControllerLoop:
     """
 
     def __init__(self, values: Mapping, sim_time: bool, outputs: LoopOutputs,
-                 make_writer: Callable, table: Sequence = parameters.CONTROLLER,
+                 make_writer: Callable, table: Optional[Sequence] = None,
                  now_ns: Optional[int] = None) -> None:
         self.values = dict(values)
+        if table is None:
+            table = parameters.law_table(values['law'])
         self.specs = {spec.name: spec for spec in table}
-        self.plant = plant = factory.make_plant(values['plant'])
+        self.plant = plant = make_plant(values['plant'])
         self.controller = factory.make_controller(values, plant)
         # A second controller built the same way: candidate gains are installed in it to run
         # every check of set_gains without touching the live one.
-        self._spare = None if values['law'] == 'lqr' else factory.make_controller(values, plant)
+        self._spare = (factory.make_controller(values, plant)
+                       if factory.REGISTRY[values['law']].tunable else None)
         self._controller_input = factory.controller_input(values, plant)
         self._outputs = outputs
         self.sim_time = sim_time
@@ -598,11 +602,14 @@ class ControllerLoop:
         try:
             for name, value in mine:
                 candidate[name] = self.specs[name].check(value)
+            parameters.check_relations(self.specs.values(), candidate)
             if self._spare is None:
-                raise ValueError('law lqr designs its gain once, at start, from lqr_q, lqr_r '
-                                 'and lqr_set_point; %s cannot change while it runs (restart '
-                                 'the controller with new values)'
-                                 % ', '.join(name for name, _ in mine))
+                raise ValueError('law %s designs its gain once, at start, from %s; %s cannot '
+                                 'change while it runs (restart the controller with new '
+                                 'values)' % (self.values['law'], ', '.join(
+                                     name for name, spec in self.specs.items()
+                                     if spec.laws and spec.read_only),
+                                     ', '.join(name for name, _ in mine)))
             gains = factory.controller_gains(candidate, self.plant)
             self._spare.set_gains(gains)
         except ValueError as error:

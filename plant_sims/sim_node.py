@@ -60,13 +60,7 @@ class SimulatorNode(Node):
                                                lambda: self.get_clock().now().nanoseconds)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
-        period_ns = loop.period_ns
-        timeout_ns = loop.watchdog.timeout_ns
-        if timeout_ns < 2 * period_ns:
-            raise ConfigError('%s: effort_timeout_s: must be at least 2 periods of rate_hz = '
-                              '%g Hz, %g s (got %g)' % (
-                                  sources.where('effort_timeout_s'), values['rate_hz'],
-                                  2 * period_ns / timebase.NS_PER_S, values['effort_timeout_s']))
+        period_ns = loop.period_ns  # effort_timeout_s >= 2 periods: a rule of the table
         self._state_out = loop.state_out
         clock = Clock()
         self._clock_out = ros_common.SerializedMessage(clock, [], clock.clock)

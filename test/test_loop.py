@@ -43,7 +43,8 @@ class Outputs:
 
 
 def make_loop(sim_time=False, now_ns=0, **overrides):
-    values = parameters.defaults(parameters.CONTROLLER)
+    law = overrides.get('law', 'theorem2')
+    values = parameters.defaults(parameters.law_table(law))
     values.update(overrides)
     outputs = Outputs()
     loop = ControllerLoop(values, sim_time, outputs, make_writer, now_ns=now_ns)
@@ -348,7 +349,8 @@ def test_gains_are_swapped_all_together_at_the_next_tick():
 
 @pytest.mark.parametrize('law, change, reason', [
     ('theorem2', ('kv', -1.0), 'kv'), ('theorem2', ('kv', 1), 'kv'),
-    ('theorem2', ('F', 0.0), 'F'), ('lqr', ('kv', 30.0), 'law lqr designs its gain once')])
+    ('theorem2', ('F', 0.0), 'F'),
+    ('lqr', ('effort_max', [5.0]), 'law lqr designs its gain once')])
 def test_a_rejected_change_leaves_everything_as_it_was(law, change, reason):
     loop, out = make_loop(law=law)
     values = dict(loop.values)

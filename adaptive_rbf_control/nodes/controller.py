@@ -65,15 +65,11 @@ class ControllerNode(Node):
 
     def __init__(self, argv: Optional[List[str]] = None) -> None:
         super().__init__('controller')
-        table = parameters.CONTROLLER
-        values, sources = ros_common.declare_table(self, table, argv)
+        # Only the parameters of the law's own table are declared (parameters.law_table).
+        values, sources = ros_common.declare_table(self, parameters.CONTROLLER, argv)
+        table = parameters.law_table(values['law'])
         period_ns = timebase.period_ns(values['rate_hz'])
         timeout_ns = round(values['state_timeout_s'] * timebase.NS_PER_S)
-        if timeout_ns < 2 * period_ns:
-            raise ConfigError('%s: state_timeout_s: must be at least 2 periods of rate_hz = %g '
-                              'Hz, %g s (got %g)' % (
-                                  sources.where('state_timeout_s'), values['rate_hz'],
-                                  2 * period_ns / timebase.NS_PER_S, values['state_timeout_s']))
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
         try:
             self._loop = ControllerLoop(values, self._sim_time, self,
