@@ -21,14 +21,16 @@ import subprocess
 import sys
 import time
 
-from adaptive_rbf_control import factory, guards, parameters, recording
+from adaptive_rbf_control import factory, guards, parameters
 from adaptive_rbf_control.config import check_parameter_files, ConfigError, load_scenario
 from adaptive_rbf_control.laws.common import NonFiniteInput
 from adaptive_rbf_control.offline import run_offline
+from adaptive_rbf_control.recording import reader as recording_reader, writer as recording_writer
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 from plant_sims import make_plant, make_simulator
 import pytest
+from waiting import complete_lines, complete_text, spin_until, stamp_ns, stamped_after
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
@@ -205,10 +207,10 @@ def test_guards_say_what_is_wrong():
 def test_recorder_table_defaults_are_the_writer_defaults():
     """parameters.RECORDER repeats the writer's defaults; they must not drift apart."""
     values = parameters.defaults(parameters.RECORDER)
-    assert values['chunk_size'] == recording.DEFAULT_CHUNK_SIZE
-    assert values['chunk_duration_s'] == recording.DEFAULT_CHUNK_DURATION_S
+    assert values['chunk_size'] == recording_writer.DEFAULT_CHUNK_SIZE
+    assert values['chunk_duration_s'] == recording_writer.DEFAULT_CHUNK_DURATION_S
     spec = next(s for s in parameters.RECORDER if s.name == 'chunk_size')
-    assert spec.low == recording.MIN_CHUNK_SIZE
+    assert spec.low == recording_writer.MIN_CHUNK_SIZE
 
 
 @pytest.mark.parametrize('text, message', [
@@ -269,32 +271,38 @@ class Probe:
         """Return the messages of ``key`` that arrived after the monotonic time ``after``."""
         return [msg for at, msg in self.seen[key] if at > after]
 
+    def first(self, key: str, condition, after: float = -math.inf):
+        """Return (arrival, message) of the first message of ``key`` after ``after`` that fits."""
+        return next(((at, msg) for at, msg in self.seen[key] if at > after and condition(msg)),
+                    None)
+
     def first_at(self, key: str, condition, after: float = -math.inf):
         """Return the arrival time of the first message of ``key`` after ``after`` that fits."""
-        return next((at for at, msg in self.seen[key] if at > after and condition(msg)), None)
+        found = self.first(key, condition, after)
+        return None if found is None else found[0]
+
+    def stamped(self, key: str, after_ns: int) -> list:
+        """Return the messages of ``key`` stamped after ``after_ns``, in arrival order."""
+        return stamped_after((msg for _, msg in self.seen[key]), after_ns)
 
     def spin_until(self, condition, what: str, timeout_s: float = STARTUP_S) -> None:
         """Spin until ``condition()`` holds; fail after ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            assert time.monotonic() < deadline, 'timed out after %g s waiting for %s' % (
-                timeout_s, what)
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def spin_for(self, seconds: float) -> None:
-        """Process messages for ``seconds``."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
+        spin_until(self.executor, condition, what, timeout_s)
 
     def internal(self, msg, name: str) -> float:
         """Return one internal of an internals message."""
         return msg.position[list(msg.name).index(name)]
 
-    def tracking(self, count: int = 200, band: float = 0.05, after: float = -math.inf) -> bool:
-        """Tell whether the last ``count`` ticks after ``after`` kept |e| within ``band``."""
-        rows = self.messages('internals', after)[-count:]
+    def tracking(self, count: int = 200, band: float = 0.05, after_ns: int = -1) -> bool:
+        """Tell whether the last ``count`` ticks stamped after ``after_ns`` kept |e| < ``band``."""
+        rows = self.stamped('internals', after_ns)[-count:]
         return len(rows) == count and all(abs(self.internal(m, 'e')) < band for m in rows)
+
+    def trip_report(self, prefix: str):
+        """Return (diagnostics, status) of the first ERROR status of ``prefix``, or None."""
+        return next(((msg, status) for _, msg in self.seen['diagnostics']
+                     for status in msg.status
+                     if status.name.startswith(prefix) and _level(status) == 'ERROR'), None)
 
     def status(self, prefix: str, after: float = -math.inf):
         """Return the newest diagnostics status whose name starts with ``prefix``, or None."""
@@ -667,9 +675,16 @@ def test_simulator_killed_and_restarted_the_controller_recovers(
     probe.spin_until(probe.tracking, 'Example 1 to track (|e| < 0.05 for 200 ticks)')
     simulator.popen.kill()
     killed, killed_epoch = time.monotonic(), time.time()
-    probe.spin_until(lambda: probe.first_at('effort', _effort_is(0.0), killed) is not None,
-                     'the safe effort', 5.0)
-    safe_at = probe.first_at('effort', _effort_is(0.0), killed)
+
+    def safe_effort():
+        # The efforts of the outage carry the stamp of the last state the controller had (the
+        # newest: stamps never go back), first those computed from it, then the safe effort.
+        # Arrival after the kill does not tell: a backlog can hold efforts from before it, a
+        # safe one too if the watchdog tripped on a stall of the loaded machine.
+        newest = stamp_ns(probe.seen['effort'][-1][1])
+        return probe.first('effort', lambda m: stamp_ns(m) == newest and _effort_is(0.0)(m))
+
+    probe.spin_until(safe_effort, 'the safe effort', 5.0)
     probe.spin_until(lambda: _level(probe.status('controller', killed)) == 'ERROR',
                      'ERROR on /diagnostics', 5.0)
     status = probe.status('controller', killed)
@@ -677,25 +692,33 @@ def test_simulator_killed_and_restarted_the_controller_recovers(
     # Frozen: once what was computed before the trip has come in, no internals come at all.
     probe.spin_until(lambda: time.monotonic() - probe.seen['internals'][-1][0] > 0.5,
                      'the internals to stop (nothing computed while stale)', 5.0)
-    assert all(list(m.effort) == [0.0] for m in probe.messages('effort', safe_at))
+    safe_at, safe = safe_effort()
+    last_state_epoch = stamp_ns(safe) / 1e9  # the last state the controller had
+    after = [(stamp_ns(m), list(m.effort)) for m in probe.messages('effort', safe_at)]
+    assert all(effort == [0.0] for _, effort in after), [a for a in after if a[1] != [0.0]][:5]
 
-    restarted, restarted_epoch = time.monotonic(), time.time()
+    restarted, restarted_ns = time.monotonic(), time.time_ns()
+    restarted_epoch = restarted_ns / 1e9
     node_processes('siso_sim_2', *SIMULATOR, 'siso_sim', '--ros-args', '--params-file',
                    str(EXAMPLE1), '-p', 'lockstep:=false')
-    probe.spin_until(lambda: probe.messages('internals', restarted), 'ticks again')
-    resumed = probe.messages('internals', restarted)[0]
+    # The new simulator's states, and so the ticks computed from them, are stamped after now.
+    probe.spin_until(lambda: probe.stamped('internals', restarted_ns), 'ticks again')
+    resumed = probe.stamped('internals', restarted_ns)[0]
     assert probe.internal(resumed, 'dt') == 0.001, 'the first tick after the outage'
-    ticking = probe.first_at('internals', lambda msg: True, restarted) - restarted
-    probe.spin_until(lambda: probe.tracking(after=restarted), 'tracking again')
+    ticking = probe.first_at('internals', lambda msg: stamp_ns(msg) > restarted_ns) - restarted
+    probe.spin_until(lambda: probe.tracking(after_ns=restarted_ns), 'tracking again')
     tracking = time.monotonic() - restarted
     assert controller.popen.poll() is None, 'the controller restarted'
     log = controller.stderr()
-    # Logged once for the outage. (A process starting on 2 loaded cores can stall the loop
-    # past 20 ms, and the watchdog then trips for that too: seen as the new simulator starts.)
-    assert _count(log, 'no valid state for 0.02 s', killed_epoch, restarted_epoch) == 1, log
+    # Logged once for the outage, which began with the last state the controller had: just
+    # before the kill, or earlier if the loaded machine stalled the simulator. (A process
+    # starting on 2 loaded cores can stall the loop past 20 ms, and the watchdog then trips
+    # for that too: seen as the new simulator starts.)
+    assert _count(log, 'no valid state for 0.02 s', last_state_epoch,
+                  restarted_epoch) == 1, log
     assert _count(log, 'valid state again after', killed_epoch) >= 1, log
-    # The controller's own time of the trip: the last state came just before the kill.
-    tripped = _logged_at(log, 'no valid state', killed_epoch) - killed_epoch
+    # The controller's own time of the trip, from the kill (< 0 after such a stall).
+    tripped = _logged_at(log, 'no valid state', last_state_epoch) - killed_epoch
     assert tripped < TRIP_BOUND_S, tripped
     record_property('controller_trip_after_kill_s', round(tripped, 4))
     print('simulator killed: the controller tripped after %.1f ms, the probe had the safe '
@@ -712,29 +735,45 @@ def test_controller_killed_the_simulator_applies_zero(node_processes, probe, rec
     probe.spin_until(lambda: probe.seen['state'] and list(probe.seen['state'][-1][1].effort)
                      != [0.0], 'states under control', 10.0)
     controller.popen.kill()
-    killed, killed_epoch = time.monotonic(), time.time()
-    probe.spin_until(lambda: probe.first_at('state', _effort_is(0.0), killed) is not None,
+    killed, killed_ns = time.monotonic(), time.time_ns()
+    killed_epoch = killed_ns / 1e9
+
+    def zero_effort(msg) -> bool:
+        # Of a period after the kill: arrival does not tell (a backlog can hold states from
+        # before it, with zero effort too if the watchdog tripped on a stall of the machine).
+        return stamp_ns(msg) > killed_ns and _effort_is(0.0)(msg)
+
+    probe.spin_until(lambda: probe.first('state', zero_effort),
                      'a state integrated with zero effort', 5.0)
-    zero_at = probe.first_at('state', _effort_is(0.0), killed)
+    zero_at, zero = probe.first('state', zero_effort)
+    # The outage began with the last effort applied: just before the kill, or earlier if the
+    # loaded machine stalled the controller.
+    last_effort_epoch = stamp_ns(next(
+        m for _, m in reversed(probe.seen['state'])
+        if stamp_ns(m) < stamp_ns(zero) and list(m.effort) != [0.0])) / 1e9
     probe.spin_until(lambda: _level(probe.status('siso_sim', killed)) == 'ERROR',
                      'ERROR on /diagnostics', 5.0)
     status = probe.status('siso_sim', killed)
     assert 'no effort' in status.message and int(_value(status, 'effort_timeouts')) >= 1
-    probe.spin_for(0.3)
-    assert all(list(m.effort) == [0.0] for m in probe.messages('state', zero_at)), \
+    # 0.3 s of the plant integrated since: up to the state stamped 0.3 s after that one.
+    probe.spin_until(lambda: stamp_ns(probe.seen['state'][-1][1]) >= stamp_ns(zero) + 300_000_000,
+                     '0.3 s of states after the first with zero effort', 5.0)
+    assert all(list(m.effort) == [0.0] for m in probe.stamped('state', stamp_ns(zero))), \
         'a stale command was integrated'
-    restarted, restarted_epoch = time.monotonic(), time.time()
+    restarted, restarted_ns = time.monotonic(), time.time_ns()
+    restarted_epoch = restarted_ns / 1e9
     node_processes('controller_2', *CONTROLLER, '--ros-args', '--params-file', str(EXAMPLE1))
     probe.spin_until(lambda: probe.first_at('state', lambda m: list(m.effort) != [0.0],
                                             restarted) is not None, 'efforts again')
     controlled = probe.first_at('state', lambda m: list(m.effort) != [0.0], restarted)
-    probe.spin_until(lambda: probe.tracking(after=restarted), 'tracking again')
+    # The new controller's ticks are of states published after it started, so after now.
+    probe.spin_until(lambda: probe.tracking(after_ns=restarted_ns), 'tracking again')
     tracking = time.monotonic() - restarted
     log = simulator.stderr()
-    assert _count(log, 'no effort for 0.02 s: integrating zero effort', killed_epoch,
+    assert _count(log, 'no effort for 0.02 s: integrating zero effort', last_effort_epoch,
                   restarted_epoch) == 1, log
     assert _count(log, 'effort again after', killed_epoch) >= 1, log
-    tripped = _logged_at(log, 'no effort for', killed_epoch) - killed_epoch
+    tripped = _logged_at(log, 'no effort for', last_effort_epoch) - killed_epoch
     assert tripped < TRIP_BOUND_S, tripped
     record_property('simulator_trip_after_kill_s', round(tripped, 4))
     print('controller killed: the simulator tripped after %.1f ms, the probe had a state '
@@ -751,7 +790,8 @@ def test_lockstep_waits_for_the_effort_and_reports_the_stall(node_processes, pro
     probe.spin_until(lambda: _level(probe.status('siso_sim')) == 'WARN'
                      and 'no effort' in probe.status('siso_sim').message, 'the stall report')
     assert _value(probe.status('siso_sim'), 'steps') == '0'
-    probe.spin_for(1.2)  # two republications of step 0
+    probe.spin_until(lambda: len(probe.messages('state')) >= 3,
+                     'step 0 and two republications of it', 5.0)
     stamps = {(m.header.stamp.sec, m.header.stamp.nanosec) for m in probe.messages('state')}
     assert stamps == {(0, 0)} and len(probe.messages('state')) >= 2
     from sensor_msgs.msg import JointState
@@ -789,14 +829,23 @@ def test_safe_effort_hold_keeps_the_last_effort(node_processes, probe):
     probe.reference_pub.publish(_reference())
     effort_pub.publish(JointState(name=['u'], effort=[3.0]))
     for name in ('controller', 'siso_sim'):
-        probe.spin_until(lambda: _level(probe.status(name)) == 'ERROR', '%s to trip' % name)
-    probe.spin_for(0.5)  # the efforts of the tripped controller, after any backlog
+        probe.spin_until(lambda: probe.trip_report(name), '%s to trip' % name)
+    # The controller's efforts are one per tick it computed (its trip report counts them),
+    # then what it holds; the simulator's states stamped after its trip report were
+    # integrated after the trip. Wait for 100 of each after the trip, however far behind the
+    # probe's queues are.
+    computed = int(_value(probe.trip_report('controller')[1], 'ticks'))
+    tripped_ns = stamp_ns(probe.trip_report('siso_sim')[0])
+    probe.spin_until(lambda: len(probe.seen['effort']) >= computed + 100
+                     and len(stamped_after(states, tripped_ns)) >= 100,
+                     '100 efforts and 100 states after the trips', 10.0)
     efforts = [list(m.effort) for m in probe.messages('effort')]
-    held = efforts[-100:]
+    held = efforts[computed:]
     assert all(e == held[0] for e in held) and held[0] != [0.0], held[:3]
+    assert held[0] == efforts[computed - 1], 'not the last effort computed'
     assert len({e[0] for e in efforts}) > 1, 'the controller never computed'
     assert 'safe effort (hold)' in probe.status('controller').message
-    assert states and all(list(m.effort) == [3.0] for m in states[-100:])
+    assert all(list(m.effort) == [3.0] for m in stamped_after(states, tripped_ns))
     assert 'safe effort (hold)' in probe.status('siso_sim').message
 
 
@@ -861,7 +910,8 @@ def _in_namespace(namespace: str, name: str, args, env: dict, directory: Path):
 
 
 def _last_report(path: Path) -> dict:
-    lines = path.read_text().splitlines()
+    """Return the newest complete report of loop_watch.py's output (it may be mid-line)."""
+    lines = complete_lines(path)
     return json.loads(lines[-1]) if lines else {}
 
 
@@ -918,27 +968,29 @@ def test_across_two_hosts_the_loop_survives_a_cut_link(ros_env, tmp_path, record
         wait_for(lambda r: r['ticks'] > 1000 and r['max_abs_e'] < 0.05,
                  'the loop to track across the link')
         assert hosts.bytes_through() - before > 100_000, 'DDS does not use the veth'
-        ticks = _last_report(report)['ticks']
-        trips = _last_report(report)['controller'].get('state_timeouts', 0)
-        sim_trips = _last_report(report)['simulator'].get('effort_timeouts', 0)
+        latest = _last_report(report)
+        ticks = latest['ticks']
+        trips = latest['controller'].get('state_timeouts', 0)
+        sim_trips = latest['simulator'].get('effort_timeouts', 0)
         hosts.link(up=False)
         cut, cut_epoch = time.monotonic(), time.time()
         time.sleep(1.0)  # the fault itself: the link is down for a second
         stale_ticks = _last_report(report)['ticks']
         hosts.link(up=True)
-        restored = time.monotonic()
+        restored, restored_epoch = time.monotonic(), time.time()
         tripped = wait_for(lambda r: r['controller'].get('state_timeouts', 0) > trips,
                            'the controller to trip', 5.0)['controller']['trip_t']
         wait_for(lambda r: r['simulator'].get('effort_timeouts', 0) > sim_trips,
                  "the simulator's watchdog report", 15.0)
-        wait_for(lambda r: r['ticks'] > ticks + 1000 and r['max_abs_e'] < 0.05,
-                 'the loop to track again', 30.0)
-        lines = [json.loads(line) for line in report.read_text().splitlines()]
+        # Tracking again: the window of errors all of ticks stamped after the link came back.
+        wait_for(lambda r: r['ticks'] > ticks + 1000 and r['window_from'] > restored_epoch
+                 and r['max_abs_e'] < 0.05, 'the loop to track again', 30.0)
+        lines = [json.loads(line) for line in complete_lines(report)]
         resumed = next(line['t'] for line in lines
                        if line['t'] > restored and line['ticks'] > stale_ticks)
-        sim_log = (tmp_path / 'siso_sim.err').read_text()
+        sim_log = complete_text(tmp_path / 'siso_sim.err')
         sim_tripped = _logged_at(sim_log, 'no effort for', cut_epoch) - cut_epoch
-        controller_log = (tmp_path / 'controller.err').read_text()
+        controller_log = complete_text(tmp_path / 'controller.err')
         assert _count(controller_log, 'no valid state for', cut_epoch,
                       cut_epoch + 1.0) == 1, controller_log
         assert 'valid state again' in controller_log and 'effort again' in sim_log
@@ -984,7 +1036,7 @@ def test_sigterm_stops_the_scenario_runner_with_everything_closed(
     probe.spin_until(lambda: probe.messages('effort', stopped)
                      and list(probe.messages('effort', stopped)[-1].effort) == [0.0],
                      'the final safe effort', 5.0)
-    reader = recording.RecordingReader(output)
+    reader = recording_reader.RecordingReader(output)
     efforts = [m for m in reader.messages() if m.topic == '/effort']
     assert reader.complete, 'the recording was not closed'
     assert list(deserialize_message(efforts[-1].data, JointState).effort) == [0.0]
@@ -1060,7 +1112,7 @@ def test_a_disk_filling_up_stops_the_recorder_with_what_it_wrote_readable(
     assert len(errors) == 1 and 'No space left on device' in errors[0], log
     assert str(small / 'run.mcap') in errors[0], errors
     from rclpy.serialization import deserialize_message
-    reader = recording.RecordingReader(kept)
+    reader = recording_reader.RecordingReader(kept)
     got = [deserialize_message(m.data, JointState).position[0] for m in reader.messages()
            if m.topic == '/state']
     # What DDS delivered before the disk filled, in order (the first few may precede the

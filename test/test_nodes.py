@@ -27,6 +27,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from waiting import spin_until, stamp_ns, stamped_after
 
 pytestmark = pytest.mark.ros
 
@@ -64,11 +65,7 @@ class Probe:
 
     def spin_until(self, condition, what: str, timeout_s: float = STARTUP_S) -> None:
         """Spin until ``condition()`` holds; fail after ``timeout_s``."""
-        deadline = time.monotonic() + timeout_s
-        while not condition():
-            assert time.monotonic() < deadline, 'timed out after %g s waiting for %s' % (
-                timeout_s, what)
-            self.executor.spin_once(timeout_sec=0.05)
+        spin_until(self.executor, condition, what, timeout_s)
 
     def spin_for(self, seconds: float) -> None:
         """Process messages for ``seconds``."""
@@ -136,9 +133,11 @@ def _assert_clean_exit(process, status: int) -> None:
     assert 'Traceback' not in process.stderr(), process.stderr()
 
 
-def _filtered_error_holds(probe: Probe, lambda_1: float) -> bool:
-    """Tell whether the newest internals satisfy r = e' + lambda_1 e, (2) with n = 2."""
-    e, e_dot, r = (probe.latest(name) for name in ('e', 'e_dot', 'r'))
+def _filtered_error_holds(probe: Probe, lambda_1: float, message=None) -> bool:
+    """Tell whether internals (the newest) satisfy r = e' + lambda_1 e, (2) with n = 2."""
+    message = probe.internals[-1] if message is None else message
+    e, e_dot, r = (message.position[list(message.name).index(name)]
+                   for name in ('e', 'e_dot', 'r'))
     return math.isclose(r, e_dot + lambda_1 * e, rel_tol=1e-9, abs_tol=1e-12)
 
 
@@ -212,19 +211,32 @@ def test_live_retuning_checks_and_reset(node_processes, probe):
     assert not result.successful
     assert probe.get('kv') == 40.0, 'a refused set changed kv'
 
-    count = len(probe.internals)
-    probe.spin_until(lambda: len(probe.internals) > count + 50, 'the loop after refusals')
-    assert _filtered_error_holds(probe, 20.0)
+    refused_ns = time.time_ns()  # ticks of states stamped later come after the refusals
+    probe.spin_until(lambda: len(stamped_after(probe.internals, refused_ns)) > 50,
+                     'the loop after refusals')
+    assert all(_filtered_error_holds(probe, 20.0, m)
+               for m in stamped_after(probe.internals, refused_ns))
     assert probe.latest('late_ticks') >= 0.0
 
     probe.spin_until(lambda: probe.latest('weight_norm_f') > 0.01, 'the weights to adapt')
     before = probe.latest('weight_norm_f')
+    seen = len(probe.internals)
     response = probe.call(Trigger, '/controller/reset_adaptation', Trigger.Request())
     assert response.success, response.message
-    count = len(probe.internals)
-    probe.spin_until(lambda: len(probe.internals) > count + 100, 'ticks after the reset')
-    after = min(m.position[list(m.name).index('weight_norm_f')]
-                for m in probe.internals[count:])
+    answered_ns = time.time_ns()
+
+    def since_the_reset():
+        # The reset is at a tick after the last one seen before the call, and at or before the
+        # first of a state stamped after the answer (published after it). The probe's queue
+        # can be behind at either end, so neither a count from the answer nor the ticks stamped
+        # after it are a window that holds the reset: these ticks are, up to the 100th stamped
+        # after the answer.
+        later = [i for i in range(seen, len(probe.internals))
+                 if stamp_ns(probe.internals[i]) > answered_ns]
+        return probe.internals[seen:later[99] + 1] if len(later) >= 100 else []
+
+    probe.spin_until(since_the_reset, '100 ticks stamped after the reset')
+    after = min(m.position[list(m.name).index('weight_norm_f')] for m in since_the_reset())
     assert after < 0.1 * before, (before, after)
 
 
@@ -277,10 +289,6 @@ def test_bad_configuration_is_one_line(node_processes, tmp_path):
         assert len(lines) == 1 and lines[0].startswith(expected), lines
 
 
-def _stamp_ns(msg) -> int:
-    return ros_common.to_ns(msg.header.stamp)
-
-
 def _stamped(msg, t_ns: int):
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, timebase.NS_PER_S)
     return msg
@@ -294,7 +302,7 @@ def _clock(t_ns: int) -> Clock:
 
 def _points(msg):
     """Return [(instant ns, [positions, velocities, accelerations])] of a reference message."""
-    return [(_stamp_ns(msg) + ros_common.to_ns(point.time_from_start),
+    return [(stamp_ns(msg) + ros_common.to_ns(point.time_from_start),
              [list(point.positions), list(point.velocities), list(point.accelerations)])
             for point in msg.points]
 
@@ -389,17 +397,21 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     assert held == [([0.0], [2.0 * math.pi])] * len(held), 'y_d moved before the loop closed'
     probe.spin_until(lambda: _subscribes(probe, '/effort', 'reference'), 'its effort reader')
 
-    count = len(received)
     sent_ns = time.time_ns()
     effort.publish(JointState(name=['u'], effort=[0.0]))
-    probe.spin_until(lambda: len(received) >= count + 300, '300 samples after the effort')
+
+    def moving():
+        # Samples stamped after the effort, y_d moved: the next 300 messages the probe takes
+        # from its queue could still be samples held from before.
+        return [m for m in stamped_after(received, sent_ns) if m.points[0].positions[0] != 0.0]
+
+    probe.spin_until(lambda: len(moving()) >= 200, '200 samples of y_d moving after the effort')
     # Read within the first second, where t maps to y_d one to one.
-    moving = [m for m in received[count:] if m.points[0].positions[0] != 0.0]
-    starts = {_stamp_ns(m) - _sine_t_ns(m) for m in moving[:200]}
-    assert len(moving) >= 200 and max(starts) - min(starts) <= 1000, sorted(starts)
+    starts = {stamp_ns(m) - _sine_t_ns(m) for m in moving()[:200]}
+    assert max(starts) - min(starts) <= 1000, sorted(starts)
     start_ns = min(starts)
     assert sent_ns <= start_ns <= sent_ns + 0.5 * timebase.NS_PER_S, (start_ns - sent_ns)
-    assert all(m.points[0].positions[0] == 0.0 for m in received if _stamp_ns(m) < start_ns)
+    assert all(m.points[0].positions[0] == 0.0 for m in received if stamp_ns(m) < start_ns)
     probe.spin_until(lambda: not _subscribes(probe, '/effort', 'reference'),
                      'the effort subscription to go', 10.0)
     _assert_clean_exit(reference_node, reference_node.stop())
@@ -409,7 +421,7 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     free = node_processes('reference_free', *REFERENCE, '--ros-args', '-p',
                           'start_with_loop:=false')
     probe.spin_until(lambda: any(m.points[0].positions[0] != 0.0 for m in received
-                                 if _stamp_ns(m) > started_ns), 'y_d to move without an effort')
+                                 if stamp_ns(m) > started_ns), 'y_d to move without an effort')
     assert not _subscribes(probe, '/effort', 'reference')
     _assert_clean_exit(free, free.stop())
 
@@ -458,7 +470,7 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
                                               velocity=velocity), k * PERIOD_NS))
 
     def ticks(k):
-        return [m for m in probe.internals if _stamp_ns(m) == k * PERIOD_NS]
+        return [m for m in probe.internals if stamp_ns(m) == k * PERIOD_NS]
 
     def ticked(k):
         probe.spin_until(lambda: ticks(k), 'the tick of step %d' % k, 10.0)
@@ -486,20 +498,32 @@ def test_controller_pairs_each_state_with_the_reference_of_its_stamp(node_proces
     # Step 4 sent again, as a lockstep simulator and the reference node do after 0.5 s.
     reference(4, 5)
     state(4)
-    probe.spin_until(lambda: sum(_stamp_ns(m) == 4 * PERIOD_NS for m in probe.efforts) == 2,
+    probe.spin_until(lambda: sum(stamp_ns(m) == 4 * PERIOD_NS for m in probe.efforts) == 2,
                      'the effort of step 4 sent again', 10.0)
     clock.publish(_clock(4 * PERIOD_NS))
     state(5)
     ticked(5)
     probe.spin_for(QUIET_S)
-    assert [_stamp_ns(m) for m in probe.internals] == [k * PERIOD_NS for k in range(6)]
+    assert [stamp_ns(m) for m in probe.internals] == [k * PERIOD_NS for k in range(6)]
     for message in probe.internals:
         values = dict(zip(message.name, message.position))
-        assert values['e'] == 0.0 and values['e_dot'] == 0.0, (_stamp_ns(message), values)
+        assert values['e'] == 0.0 and values['e_dot'] == 0.0, (stamp_ns(message), values)
         assert values['dt'] == 0.001 and values['rejected_messages'] == 0.0, values
         assert [values['effort_u']] == list(next(
-            m.effort for m in probe.efforts if _stamp_ns(m) == _stamp_ns(message)))
+            m.effort for m in probe.efforts if stamp_ns(m) == stamp_ns(message)))
     _assert_clean_exit(controller, controller.stop())
+
+
+def _restarted(messages: list) -> list:
+    """
+    Return the messages from the first one not stamped after the one before it: a restart.
+
+    The probe's queue may still hold ticks of the first run after the kill, so a count of
+    messages from then on is no window of the new run; its stamps starting again are.
+    """
+    stamps = [stamp_ns(message) for message in messages]
+    start = next((i for i in range(1, len(stamps)) if stamps[i] <= stamps[i - 1]), len(stamps))
+    return messages[start:]
 
 
 def test_lockstep_follows_a_simulator_restarted_from_zero(node_processes, probe):
@@ -517,12 +541,12 @@ def test_lockstep_follows_a_simulator_restarted_from_zero(node_processes, probe)
     probe.spin_until(lambda: len(probe.internals) >= 300, '300 steps')
     simulator.popen.kill()
     simulator.popen.wait()
-    probe.spin_for(QUIET_S)
-    before = len(probe.internals)
+    probe.spin_until(lambda: 'no valid state' in getattr(probe.controller_status(), 'message',
+                                                         ''), 'the watchdog to trip', 10.0)
     node_processes('siso_sim_2', *SIMULATOR, *lockstep)
-    probe.spin_until(lambda: len(probe.internals) >= before + 300, '300 steps again')
-    again = probe.internals[before:]
-    assert [_stamp_ns(m) for m in again[:300]] == [k * PERIOD_NS for k in range(300)]
+    probe.spin_until(lambda: len(_restarted(probe.internals)) >= 300, '300 steps again')
+    again = _restarted(probe.internals)
+    assert [stamp_ns(m) for m in again[:300]] == [k * PERIOD_NS for k in range(300)]
     for message in again:
         values = dict(zip(message.name, message.position))
         assert values['dt'] == 0.001 and values['rejected_messages'] == 0.0, values

@@ -1,31 +1,16 @@
 """
 The ``recorder`` node: the control loop's topics and configuration into one MCAP file.
 
-The file follows rosbag2's MCAP layout (see :mod:`adaptive_rbf_control.recording`), so
-``ros2 bag info``, ``ros2 bag play`` and Foxglove open it. What is recorded:
+::
 
-- the topics of ``topics`` (relative names resolve in the recorder's namespace, like the loop's
-  own), as the serialized bytes received (``raw=True``: nothing is decoded or re-encoded).
-  Each is subscribed as soon as it has a publisher, its type taken from the graph and its QoS
-  adapted to the publishers' offers (reliable / transient local only when every publisher
-  offers it, as rosbag2 does), with a keep-last depth of ``qos_depth``. A topic without a
-  publisher after ``discovery_timeout_s`` is reported once and still picked up when one
-  appears;
-- ``/parameter_events``, so every parameter change of the run (``ros2 param set``) is in the
-  log with its time;
-- one ``parameters`` metadata record per node of the run: every parameter and its value when
-  the node was first seen, read with the node's standard ``list_parameters`` and
-  ``get_parameters`` services (what ``ros2 param dump`` does). The recorder's own parameters
-  are written the same way.
+    ros2 run adaptive_rbf_control recorder --ros-args -p output:=run.mcap
 
-SIGINT and SIGTERM finish the file and exit 0: the recorder takes what DDS has already
-delivered for another 0.25 s, then writes the last chunk, the rosbag2 metadata and the summary.
-After a SIGKILL, everything but the open chunk is readable: at most ``chunk_size`` bytes of
-messages (plus one) and at most ``chunk_duration_s`` + 0.1 s of them are lost.
-
-Times: a message's log time is the recorder's ROS clock when it arrived (system time, or
-``/clock`` with ``use_sim_time``), its publish time the same, since rclpy's EventsExecutor
-(7.1.6) fails on subscriptions that ask for the message info.
+The file is rosbag2's MCAP layout (:mod:`adaptive_rbf_control.recording`). It holds the topics
+of ``topics`` as the bytes received (each subscribed once it has a publisher, with a QoS that
+matches every offer), ``/parameter_events``, and a ``parameters`` record of every node of the
+run, read with its ``list_parameters`` / ``get_parameters`` services. SIGINT and SIGTERM finish
+the file and exit 0; after a SIGKILL all but the open chunk is readable. The design:
+``docs/DESIGN.md``, "Recording and replay".
 """
 
 from datetime import datetime
@@ -37,75 +22,21 @@ from typing import Dict, List, Optional, Tuple
 
 from adaptive_rbf_control import parameters, ros_common
 from adaptive_rbf_control.config import check_parameter_files, ConfigError
-from adaptive_rbf_control.recording import (
-    PARAMETERS_METADATA_NAME, parameters_record, QosProfile, RecordingError, RecordingWriter)
-from rcl_interfaces.msg import ParameterType
+from adaptive_rbf_control.recording.definitions import message_class
+from adaptive_rbf_control.recording.metadata import (
+    parameter_value, PARAMETERS_METADATA_NAME, parameters_record)
+from adaptive_rbf_control.recording.qos import adapted_request, QosProfile, to_rclpy
+from adaptive_rbf_control.recording.writer import RecordingError, RecordingWriter
 from rcl_interfaces.srv import GetParameters, ListParameters
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 DEFAULT_TOPICS = parameters.defaults(parameters.RECORDER)['topics']
 GRAPH_PERIOD_S = 0.1
 # After a stop signal, keep taking what DDS has already delivered for this long.
 DRAIN_S = 0.25
-
-
-def offered_profile(qos: QoSProfile) -> QosProfile:
-    """Convert an rclpy QoS profile (as the graph reports a publisher's) to the record form."""
-    return QosProfile(
-        history=qos.history.name.lower(), depth=int(qos.depth),
-        reliability=qos.reliability.name.lower(), durability=qos.durability.name.lower(),
-        deadline_ns=int(qos.deadline.nanoseconds), lifespan_ns=int(qos.lifespan.nanoseconds),
-        liveliness=qos.liveliness.name.lower(),
-        liveliness_lease_duration_ns=int(qos.liveliness_lease_duration.nanoseconds),
-        avoid_ros_namespace_conventions=bool(qos.avoid_ros_namespace_conventions))
-
-
-def subscription_qos(offers: List[QoSProfile], depth: int) -> QoSProfile:
-    """Return a QoS that matches every offer: rosbag2's adapt_request_to_offers."""
-    reliable = bool(offers) and all(
-        q.reliability == ReliabilityPolicy.RELIABLE for q in offers)
-    transient = bool(offers) and all(
-        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offers)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
-
-
-def parameter_value(value) -> object:
-    """Return the Python value of an ``rcl_interfaces/msg/ParameterValue``."""
-    kind = value.type
-    if kind == ParameterType.PARAMETER_BOOL:
-        return bool(value.bool_value)
-    if kind == ParameterType.PARAMETER_INTEGER:
-        return int(value.integer_value)
-    if kind == ParameterType.PARAMETER_DOUBLE:
-        return float(value.double_value)
-    if kind == ParameterType.PARAMETER_STRING:
-        return str(value.string_value)
-    if kind == ParameterType.PARAMETER_BYTE_ARRAY:
-        return [int.from_bytes(b, 'little') if isinstance(b, bytes) else int(b)
-                for b in value.byte_array_value]
-    if kind == ParameterType.PARAMETER_BOOL_ARRAY:
-        return [bool(v) for v in value.bool_array_value]
-    if kind == ParameterType.PARAMETER_INTEGER_ARRAY:
-        return [int(v) for v in value.integer_array_value]
-    if kind == ParameterType.PARAMETER_DOUBLE_ARRAY:
-        return [float(v) for v in value.double_array_value]
-    if kind == ParameterType.PARAMETER_STRING_ARRAY:
-        return [str(v) for v in value.string_array_value]
-    return None
-
-
-def _type_class(type_name: str):
-    """Import the Python class of ``pkg/msg/Type``."""
-    package, kind, name = type_name.split('/')
-    module = __import__('%s.%s' % (package, kind), fromlist=[name])
-    return getattr(module, name)
 
 
 class _ParameterSnapshot:
@@ -261,7 +192,7 @@ class Recorder(Node):
 
     def _subscribe(self, topic: str, type_names: List[str]) -> None:
         infos = self.get_publishers_info_by_topic(topic)
-        offers = [info.qos_profile for info in infos]
+        offers = [QosProfile.from_rclpy(info.qos_profile) for info in infos]
         if not offers:
             return
         if len(type_names) > 1:
@@ -271,9 +202,8 @@ class Recorder(Node):
         type_hash = next((str(i.topic_type_hash) for i in infos
                           if str(i.topic_type_hash).startswith('RIHS')), '')
         try:
-            message_type = _type_class(type_name)
-            self._writer.add_topic(topic, type_name, [offered_profile(q) for q in offers],
-                                   type_hash=type_hash)
+            message_type = message_class(type_name)
+            self._writer.add_topic(topic, type_name, offers, type_hash=type_hash)
         except RecordingError as error:
             self._fail(error)
             return
@@ -283,7 +213,7 @@ class Recorder(Node):
             return
         self._recorded[topic] = self.create_subscription(
             message_type, topic, partial(self._on_message, topic),
-            subscription_qos(offers, self._qos_depth), raw=True)
+            to_rclpy(adapted_request(offers, self._qos_depth)), raw=True)
         self.get_logger().info('recording %s [%s]' % (topic, type_name))
 
     def _poll_nodes(self) -> None:
