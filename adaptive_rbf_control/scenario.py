@@ -32,7 +32,7 @@ from typing import Dict, List, Optional, Sequence
 
 from adaptive_rbf_control import cdr, metrics, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError, load_scenario, Scenario
-from adaptive_rbf_control.nodes.controller import EFFORT_INTERNAL
+from adaptive_rbf_control.loop import EFFORT_INTERNAL
 import numpy as np
 from plant_sims import make_plant
 import rclpy

@@ -111,7 +111,6 @@ def test_joint_state_fields_round_trip(stamp, frame_id, name, position, velocity
         assert same(got, sent)
 
 
-
 @settings(max_examples=100, deadline=None)
 @given(sequences=st.lists(names, min_size=1, max_size=12), frame_ids=st.lists(
     st.text(max_size=5), min_size=1, max_size=3))

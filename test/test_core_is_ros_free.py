@@ -16,9 +16,10 @@ CORE = ('adaptive_rbf_control.rbf', 'adaptive_rbf_control.filtered_error',
         'adaptive_rbf_control.guards', 'adaptive_rbf_control.recording.writer',
         'adaptive_rbf_control.recording.reader', 'adaptive_rbf_control.figures',
         'adaptive_rbf_control.paper', 'adaptive_rbf_control.replay.cli',
-        'adaptive_rbf_control.cdr', 'adaptive_rbf_control.choices', 'plant_sims',
-        'plant_sims.build', 'plant_sims.integrator', 'plant_sims.disturbances',
-        'plant_sims.benchmark', 'plant_sims.mems', 'plant_sims.two_link')
+        'adaptive_rbf_control.cdr', 'adaptive_rbf_control.choices', 'adaptive_rbf_control.loop',
+        'plant_sims', 'plant_sims.build', 'plant_sims.simulation', 'plant_sims.integrator',
+        'plant_sims.disturbances', 'plant_sims.benchmark', 'plant_sims.mems',
+        'plant_sims.two_link')
 
 
 @pytest.mark.parametrize('module', CORE)
@@ -39,7 +40,8 @@ NEUTRAL = {'adaptive_rbf_control', 'adaptive_rbf_control.parameters',
            'adaptive_rbf_control.ros_common', 'adaptive_rbf_control.choices'}
 
 
-@pytest.mark.parametrize('module', ['plant_sims', 'plant_sims.build', 'plant_sims.sim_node'])
+@pytest.mark.parametrize('module', ['plant_sims', 'plant_sims.build', 'plant_sims.simulation',
+                                    'plant_sims.sim_node'])
 def test_the_plants_import_nothing_of_the_controller_side(module):
     """plant_sims uses only the neutral modules: no laws, network, factory or nodes."""
     code = ('import sys, %s; print(sorted(m for m in sys.modules '
