@@ -60,7 +60,9 @@ def _imports(directories) -> set:
                     modules.update(alias.name.split('.')[0] for alias in node.names)
                 elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
                     modules.add(node.module.split('.')[0])
-    return {m for m in modules if m not in sys.stdlib_module_names and m not in OWN}
+    local = {path.stem for directory in directories for path in (ROOT / directory).glob('*.py')}
+    return {m for m in modules
+            if m not in sys.stdlib_module_names and m not in OWN and m not in local}
 
 
 def test_package_format_3_ament_python():
