@@ -93,7 +93,8 @@ def compare(before: List[Dict], after: List[Dict]) -> List[Tuple]:
     """
     Return rows (figure, key, before, after, ratio, spread, limit, better, verdict).
 
-    A ratio past its limit by less than the rounds' spread (the larger of the two trees') is
+    Each tree's figure is its best round (each round's figure is a median of its run): what
+    the machine's noise adds falls on one side only, slower. A ratio past its limit by less than the rounds' spread (the larger of the two trees') is
     ``within noise``: the rounds of one tree differ by as much.
     """
     rows = []
@@ -102,8 +103,9 @@ def compare(before: List[Dict], after: List[Dict]) -> List[Tuple]:
     for name in sorted(set().union(*before) & set().union(*after)):
         old_values = [r[name] for r in before if name in r]
         new_values = [r[name] for r in after if name in r]
-        old, new = statistics.median(old_values), statistics.median(new_values)
         better, limit = spec[name[0]]
+        best = min if better == 'lower' else max
+        old, new = best(old_values), best(new_values)
         ratio = new / old if old else float('nan')
         spread = max(_spread(old_values), _spread(new_values))
         excess = ratio - limit if better == 'lower' else limit - ratio
@@ -116,7 +118,8 @@ def render(rows: List[Tuple], base: str, command: str, rounds: int, started: str
     """Return the section: the command, then one row per figure."""
     lines = [TITLE, '',
              'Measured by `%s` on %s: the same sections in the checkout of %s (before) and in '
-             'this one (after), %d rounds in turns on this machine; medians of the rounds. '
+             'this one (after), %d rounds in turns on this machine; each figure a median of '
+             'its run, the best round of each tree shown (noise only slows). '
              'Limit: the worst ratio after / before allowed; spread: (max - min) / median of '
              "one tree's rounds, the larger of the two." % (command, started, base, rounds),
              '', '| figure | row | before | after | after / before | spread of rounds | limit '

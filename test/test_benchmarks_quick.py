@@ -63,7 +63,7 @@ def _core_report(p50: float) -> str:
 
 @pytest.mark.parametrize('before, after, verdict', [
     ([10.0, 10.0], [9.0], 'met'),
-    ([10.0, 10.4], [10.4], 'within noise'),
+    ([10.0, 10.6], [10.4], 'within noise'),
     ([10.0, 10.0], [12.0], 'missed'),
 ])
 def test_compare_reads_reports_and_judges_each_figure(before, after, verdict):
