@@ -94,8 +94,9 @@ def compare(before: List[Dict], after: List[Dict]) -> List[Tuple]:
     Return rows (figure, key, before, after, ratio, spread, limit, better, verdict).
 
     Each tree's figure is its best round (each round's figure is a median of its run): what
-    the machine's noise adds falls on one side only, slower. A ratio past its limit by less than the rounds' spread (the larger of the two trees') is
-    ``within noise``: the rounds of one tree differ by as much.
+    the machine's noise adds falls on one side only, slower. A ratio past its limit by less
+    than the rounds' spread (the larger of the two trees') is ``within noise``: the rounds of
+    one tree differ by as much.
     """
     rows = []
     spec = {'%s %s' % (section, column): (better, limit)
