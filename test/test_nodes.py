@@ -546,7 +546,13 @@ def test_lockstep_follows_a_simulator_restarted_from_zero(node_processes, probe)
     node_processes('siso_sim_2', *SIMULATOR, *lockstep)
     probe.spin_until(lambda: len(_restarted(probe.internals)) >= 300, '300 steps again')
     again = _restarted(probe.internals)
-    assert [stamp_ns(m) for m in again[:300]] == [k * PERIOD_NS for k in range(300)]
+    stamps = [stamp_ns(m) for m in again]
+    # The probe may lose ticks (a reliable keep-last writer overwrites what a lagging reader
+    # has not taken): every tick it has must be a step of the new run from 0, and each tick's
+    # own dt of one period says the controller computed every step in turn.
+    assert stamps[0] == 0, stamps[:5]
+    assert all(b > a for a, b in zip(stamps, stamps[1:])), stamps
+    assert all(t % PERIOD_NS == 0 for t in stamps), stamps
     for message in again:
         values = dict(zip(message.name, message.position))
         assert values['dt'] == 0.001 and values['rejected_messages'] == 0.0, values
