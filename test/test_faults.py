@@ -799,7 +799,8 @@ def test_lockstep_waits_for_the_effort_and_reports_the_stall(node_processes, pro
     probe.spin_until(lambda: any(m.header.stamp.nanosec == 1_000_000
                                  for m in probe.messages('state')), 'step 1', 10.0)
     log = simulator.stderr()
-    assert _count(log, 'lockstep waits for it') == 1 and 'effort again' in log, log
+    # Step 1 has no controller either: its own stall, 20 ms on, may be logged by now too.
+    assert _count(log, r'no effort for step 0 \(') == 1 and 'effort again' in log, log
     _clean_exit(simulator, simulator.stop())
 
 
