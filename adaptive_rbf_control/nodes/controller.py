@@ -21,7 +21,7 @@ from typing import List, Optional
 
 from adaptive_rbf_control import cdr, parameters, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
-from adaptive_rbf_control.loop import ControllerLoop, EFFORT_INTERNAL, LOOP_INTERNALS
+from adaptive_rbf_control.loop import ControllerLoop
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
@@ -32,7 +32,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-__all__ = ['ControllerNode', 'EFFORT_INTERNAL', 'LOOP_INTERNALS', 'main']
+__all__ = ['ControllerNode', 'main']
 
 DIAGNOSTICS_PERIOD_S = 1.0
 # How long the final safe effort may take to be acknowledged before the node goes.
