@@ -53,6 +53,9 @@ class ParameterSpec:
         only); None: every law's.
     relation : AtLeastPeriods, optional
         A rule that ties this parameter to another of the same table (see `check_relations`).
+    element : str, optional
+        The type of the elements of an array whose default is empty (``'int'``); only such
+        an array may be empty.
 
     """
 
@@ -66,10 +69,13 @@ class ParameterSpec:
     choices: Optional[Tuple[str, ...]] = None
     laws: Optional[Tuple[str, ...]] = None
     relation: Optional['AtLeastPeriods'] = None
+    element: Optional[str] = None
 
     @property
     def kind(self) -> str:
         """Return the parameter's type name: bool, int, double, string or ``<type>_array``."""
+        if self.element is not None:
+            return self.element + '_array'
         return _kind_of(self.default)
 
     def allowed(self) -> str:
@@ -103,7 +109,7 @@ class ParameterSpec:
             if isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
                 raise ValueError(self._reason(value))
             items = [self._check_scalar(kind[:-6], v, value) for v in value]
-            if not items:
+            if not items and self.element is None:
                 raise ValueError('%s must not be empty: it must be %s' % (self.name,
                                                                           self.allowed()))
             return items
@@ -201,6 +207,25 @@ WATCHDOG_TIMEOUT_S = 0.02
 #: look-ahead and period exceed the default stamp_tolerance_s). 10 steps keeps a wide margin.
 CLOCK_RATE_HZ = 100.0
 
+
+def _realtime(priority: int, advice: str) -> tuple:
+    """Return the real-time options of a node, its SCHED_FIFO priority ``priority`` by default."""
+    return (
+        _p('thread_priority', priority, "SCHED_FIFO priority of the node's threads (its "
+           "executor's and its DDS threads), as controller_manager's; 0: the process's own "
+           'scheduling (normal, or what chrt gave it); ' + advice + '; refused by the system: '
+           'one warning, and the node runs on', read_only=True, low=0, high=99),
+        _p('cpu_affinity', [], 'CPUs the node runs on (their numbers); empty: any',
+           read_only=True, low=0, high=4095, element='int'),
+        _p('lock_memory', False, "lock the process's memory in RAM (mlockall), so no page of "
+           'it is swapped out or faulted in while the loop runs', read_only=True),
+    )
+
+
+#: The real-time options of the loop's nodes, with ros2_control's controller_manager's names,
+#: meaning and default priority (:mod:`adaptive_rbf_control.realtime`).
+REALTIME = _realtime(50, "50, controller_manager's default")
+
 CONTROLLER = (
     _p('law', 'theorem2', 'control law: theorem1 (f unknown, g known), theorem2 (f and g '
        'unknown), theorem3 (MIMO, g known), pid or lqr', read_only=True, choices=LAWS),
@@ -283,7 +308,7 @@ CONTROLLER = (
        "and in lockstep it must cover the simulator's /clock period plus the reference's "
        'look_ahead_s (the clock stands at the last /clock)',
        read_only=True, **POSITIVE, high=3600.0),
-)
+) + REALTIME
 
 REFERENCE = (
     _p('plant', 'benchmark', 'the plant whose outputs the reference is for', read_only=True,
@@ -312,7 +337,7 @@ REFERENCE = (
     _p('final', [1.0], 'smooth step: value after the step, one per output'),
     _p('start_s', 0.0, 'smooth step: start time (s)', **NON_NEGATIVE),
     _p('duration_s', 1.0, 'smooth step: duration (s)', **POSITIVE),
-)
+) + REALTIME
 
 SIMULATOR = (
     _p('rate_hz', 1000.0, 'step rate (Hz): one zero-order-hold period of the effort per step',
@@ -348,7 +373,7 @@ SIMULATOR = (
        'stall', read_only=True, **POSITIVE, high=60.0, relation=AtLeastPeriods('rate_hz')),
     _p('safe_effort', 'zero', 'effort integrated after effort_timeout_s: zero, or hold (the '
        'last effort received, kept)', read_only=True, choices=SAFE_EFFORTS),
-)
+) + REALTIME
 
 SCENARIO = (
     _p('description', '', 'what the scenario is, in a line'),
@@ -388,7 +413,8 @@ RECORDER = (
        'recorder is busy)', read_only=True, low=1, high=1000000),
     _p('record_parameters', True, "write every node's parameters as metadata records",
        read_only=True),
-)
+) + _realtime(0, "normal by default; under load give it one below the loop's (e.g. 40), so "
+              'it keeps every message without delaying a tick')
 
 TABLES = {'controller': CONTROLLER, 'reference': REFERENCE, 'simulator': SIMULATOR,
           'scenario': SCENARIO, 'recorder': RECORDER}

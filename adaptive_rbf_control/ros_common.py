@@ -16,7 +16,7 @@ import signal
 import sys
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from adaptive_rbf_control import parameters
+from adaptive_rbf_control import parameters, realtime
 from adaptive_rbf_control.config import check_parameter_files, ConfigError, read_sections
 from adaptive_rbf_control.parameters import ParameterSpec
 from adaptive_rbf_control.timebase import NS_PER_S
@@ -26,11 +26,12 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Header
@@ -61,6 +62,11 @@ SPIN_TIMEOUT_S = 0.1
 EXECUTOR_VARIABLE = 'ADAPTIVE_RBF_EXECUTOR'
 #: Its values: rclpy's EventsExecutor (default), SingleThreadedExecutor, MultiThreadedExecutor.
 EXECUTORS = ('events', 'single', 'multi')
+
+# The ROS types of the arrays whose default is empty (ParameterSpec.element).
+_ARRAY_TYPES = {'int_array': Parameter.Type.INTEGER_ARRAY,
+                'double_array': Parameter.Type.DOUBLE_ARRAY,
+                'string_array': Parameter.Type.STRING_ARRAY}
 
 # Parameters rclpy declares itself, allowed in a parameters file beside a node's own.
 _RCLPY_PARAMETERS = ('use_sim_time', 'start_type_description_service')
@@ -234,7 +240,10 @@ def _declare(node: Node, sources: ParameterSources, table: Sequence[ParameterSpe
     """Declare ``table``'s parameters; return their values checked, or raise ConfigError."""
     for spec in table:
         try:
-            node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            if spec.element is None:
+                node.declare_parameter(spec.name, spec.default, descriptor(spec))
+            else:
+                _declare_empty_array(node, spec)
         except ParameterException:
             raise ConfigError('%s: %s: %s' % (sources.where(spec.name), spec.name,
                                               _reason(spec, sources.value(spec.name)))) from None
@@ -248,6 +257,26 @@ def _declare(node: Node, sources: ParameterSources, table: Sequence[ParameterSpe
             raise ConfigError('%s: %s: %s' % (sources.where(spec.name), spec.name,
                                               _reason(spec, value))) from None
     return values
+
+
+def _declare_empty_array(node: Node, spec: ParameterSpec) -> None:
+    """
+    Declare an array whose default is empty, typed (rclpy types an empty list as bytes).
+
+    Declared by its type, it is unset unless given; then it is set to its default, and only
+    after that made read-only.
+    """
+    kind = _ARRAY_TYPES[spec.kind]
+    final = descriptor(spec)
+    final.type = kind.value
+    opened = descriptor(spec)
+    opened.read_only = False
+    node.declare_parameter(spec.name, kind, opened)
+    try:
+        node.get_parameter(spec.name)
+    except ParameterUninitializedException:
+        node.set_parameters([Parameter(spec.name, kind, list(spec.default))])
+    node.set_descriptor(spec.name, final)
 
 
 def make_executor(context: Optional[Context] = None):
@@ -307,8 +336,12 @@ def run(node_factory: Callable[[], Node], name: str,
 
     Notes
     -----
-    A node may define ``finish()``; it is called after the last callback, while the node can
-    still publish (the controller's final safe effort).
+    A node may define ``realtime_options`` (:class:`adaptive_rbf_control.realtime.Options`):
+    they are applied to the process once the node is made, and what the system refuses is
+    logged as a warning (:func:`start_realtime`). Between callbacks the garbage collector
+    collects what is due (:class:`adaptive_rbf_control.realtime.Pauses`). A node may define
+    ``finish()``; it is called after the last callback, while the node can still publish (the
+    controller's final safe effort).
 
     """
     stop = StopRequest()
@@ -322,19 +355,26 @@ def run(node_factory: Callable[[], Node], name: str,
         print('%s: %s' % (name, re.sub(r', at \S+:\d+', '', str(error))), file=sys.stderr)
         return 1
     node = None
+    pauses = None
     try:
         try:
             executor = make_executor()
+            pauses = realtime.Pauses()
             node = node_factory()
         except ValueError as error:
             print('%s: %s' % (name, error), file=sys.stderr)
             return 1
         executor.add_node(node)
+        start_realtime(node)
+        pauses.start()
         while not stop.requested and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            pauses.slack()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if pauses is not None:
+            pauses.stop()
         if node is not None:
             finish = getattr(node, 'finish', None)
             if finish is not None and rclpy.ok():
@@ -342,6 +382,24 @@ def run(node_factory: Callable[[], Node], name: str,
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def start_realtime(node: Node) -> Optional[realtime.Outcome]:
+    """
+    Apply the node's ``realtime_options`` to its process; log what was applied and refused.
+
+    Returns the outcome, or None for a node without options.
+    """
+    options = getattr(node, 'realtime_options', None)
+    if options is None:
+        return None
+    outcome = realtime.apply(options)
+    if outcome.applied:
+        node.get_logger().info('real time: %s' % ', '.join(outcome.applied))
+    warning = outcome.warning()
+    if warning is not None:
+        node.get_logger().warning('real time: %s' % warning)
+    return outcome
 
 
 def diagnostic_array(status, name: str, hardware_id: str, stamp: Time) -> DiagnosticArray:

@@ -4,6 +4,7 @@
 ::
 
     scenario [CONFIG.yaml] [--duration S] [--realtime] [--record FILE] [--summary-json FILE]
+             [--thread-priority N] [--cpu-affinity CPUS] [--lock-memory]
 
 Starts the simulator, the controller and the reference of the scenario file (default: Example 1
 with Theorem 2) as ROS 2 processes on the current ``ROS_DOMAIN_ID``, each as
@@ -14,7 +15,9 @@ after ``rms_after_s``, peak |u|, the achieved rate, missed and late ticks, the l
 between two ticks' stamps (wall time: a stall of the loop, during which a watchdog may have
 tripped and the safe effort been applied), wall time and steps per second. The figures come
 from what this process received: the controller's internals (the tracking errors e or e_i,
-and the effort it published, ``effort_<input>``), through :mod:`adaptive_rbf_control.metrics`.
+and the effort it published, ``effort_<input>``), through :mod:`adaptive_rbf_control.metrics`,
+the nodes' last ``/diagnostics`` (their watchdogs' trips) and their CPU time. The real-time
+options given (:mod:`adaptive_rbf_control.realtime`) go to the loop's three nodes.
 This process does not subscribe ``effort``: every reader of it costs the controller's publish
 and the loop's step.
 
@@ -23,6 +26,7 @@ The design notes are in ``docs/DESIGN.md``.
 
 import argparse
 import json
+import os
 from pathlib import Path
 import signal
 import subprocess
@@ -30,9 +34,10 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
-from adaptive_rbf_control import cdr, metrics, ros_common, timebase
+from adaptive_rbf_control import cdr, metrics, parameters, realtime, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError, load_scenario, Scenario
 from adaptive_rbf_control.loop import EFFORT_INTERNAL
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from plant_sims import make_plant
 import rclpy
@@ -52,6 +57,8 @@ NODE_MODULES = {'controller': 'adaptive_rbf_control.nodes.controller',
 STARTUP_TIMEOUT_S = 60.0
 #: Longest time without a new tick before the run is declared stalled.
 STALL_TIMEOUT_S = 15.0
+#: The runner and its recorder run this far below the loop's SCHED_FIFO priority.
+WATCH_PRIORITY_BELOW = 10
 #: Waits after SIGINT, then after SIGTERM, before the next signal.
 STOP_WAITS_S = (10.0, 3.0)
 # Deep enough that nothing is lost while this process is briefly descheduled.
@@ -104,6 +111,15 @@ class NodeProcess:
     def exited(self) -> Optional[int]:
         """Return the exit status, or None while it runs."""
         return self.process.poll()
+
+    def cpu_s(self) -> float:
+        """Return the CPU time (user and system, s) the process has used so far (Linux)."""
+        try:
+            fields = Path('/proc/%d/stat' % self.process.pid).read_text().rsplit(')', 1)[1]
+        except OSError:
+            return float('nan')
+        utime, stime = fields.split()[11:13]
+        return (int(utime) + int(stime)) / os.sysconf('SC_CLK_TCK')
 
     def signal(self, signum: int) -> None:
         """Send ``signum`` if the process still runs."""
@@ -170,7 +186,21 @@ class Watcher(Node):
         # each topic would cost it more CPU than everything else it does (see cdr).
         self.internals_sub = self.create_subscription(
             JointState, 'controller/internals', self._on_internals, _WATCH_QOS, raw=True)
+        #: The latest diagnostics of each node, ``{status name: {key: value}}``.
+        self.diagnostics: Dict[str, Dict[str, str]] = {}
+        self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
         self._placeholders = []
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
+
+    def count(self, node_name: str, key: str) -> int:
+        """Return the count ``key`` of the latest diagnostics of ``node_name`` (0 if none)."""
+        for name, values in self.diagnostics.items():
+            if name.startswith(node_name + ':') and key in values:
+                return int(values[key])
+        return 0
 
     def offer_topics(self) -> None:
         """Offer a silent publisher on each recorded topic (see the module notes)."""
@@ -223,8 +253,13 @@ class Watcher(Node):
                    for info in self.get_subscriptions_info_by_topic(full))
 
 
-def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bool) -> dict:
-    """Return the run's figures from what ``watcher`` received (see the module docstring)."""
+def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bool,
+              cpu: Optional[Dict[str, float]] = None) -> dict:
+    """
+    Return the run's figures from what ``watcher`` received (see the module docstring).
+
+    ``cpu`` is each node's share of a core over the run (CPU time over wall time).
+    """
     plant = make_plant(scenario.plant)
     outputs = list(plant.output_names)
     names = watcher.names or []
@@ -249,6 +284,8 @@ def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bo
     compute = internals[:, names.index('compute_time')]
     effort = internals[:, [names.index(EFFORT_INTERNAL % name) for name in plant.input_names]]
     finite_effort = effort[np.all(np.isfinite(effort), axis=1)]
+    jitter = np.abs(dt[1:] - period_ns / timebase.NS_PER_S)
+    simulator = scenario.simulator_name
     return {
         'scenario': scenario.name,
         'law': scenario.controller['law'],
@@ -259,6 +296,7 @@ def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bo
         'rms_after': [float(metrics.rms(error[after, j])) if after.any() else float('nan')
                       for j in range(error.shape[1])],
         'rms_after_s': after_s,
+        'max_abs_error': [float(metrics.peak(error[:, j])) for j in range(error.shape[1])],
         'peak_effort': [float(metrics.peak(finite_effort[:, i])) if len(finite_effort)
                         else float('nan') for i in range(plant.n_inputs)],
         'ticks': int(len(internals)),
@@ -269,6 +307,13 @@ def summarise(watcher: Watcher, scenario: Scenario, period_ns: int, realtime: bo
         'missed_ticks': int(internals[-1, names.index('missed_ticks')]),
         'late_ticks': int(internals[-1, names.index('late_ticks')]),
         'longest_gap_s': gap_s,
+        'longest_interval_s': float(dt[1:].max()) if len(dt) > 1 else 0.0,
+        'jitter_p999_s': float(np.percentile(jitter, 99.9)) if len(jitter) else 0.0,
+        'watchdog_trips': {
+            'controller': watcher.count('controller', 'state_timeouts')
+            + watcher.count('controller', 'reference_timeouts'),
+            simulator: watcher.count(simulator, 'effort_timeouts')},
+        'cpu': dict(cpu or {}),
         'compute_time_mean_s': float(np.mean(compute)),
         'compute_time_p99_s': float(np.percentile(compute, 99)),
         'wall_time_s': wall_s,
@@ -292,8 +337,16 @@ def format_summary(summary: dict) -> str:
             summary['ticks'], summary['lost_ticks'], summary['rate_hz'],
             summary['nominal_rate_hz'], summary['missed_ticks'], summary['late_ticks'],
             summary['longest_gap_s'] * 1e3),
+        '  max |e|          %s' % per(summary['outputs'], summary['max_abs_error'], '%.6g'),
+        '  tick intervals   longest %.2f ms, jitter p99.9 %.3f ms' % (
+            summary['longest_interval_s'] * 1e3, summary['jitter_p999_s'] * 1e3),
+        '  watchdog trips   %s' % ', '.join(
+            '%s %d' % item for item in summary['watchdog_trips'].items()),
         '  compute time     mean %.1f us, p99 %.1f us' % (
             summary['compute_time_mean_s'] * 1e6, summary['compute_time_p99_s'] * 1e6),
+        '  CPU of a core    %s' % (', '.join(
+            '%s %.0f %%' % (name, 100 * share) for name, share in summary['cpu'].items())
+            or 'not measured'),
         '  wall time        %.2f s, %.0f steps/s' % (
             summary['wall_time_s'], summary['steps_per_s']),
     ])
@@ -303,8 +356,14 @@ class ScenarioRun:
     """The processes and the watcher of one run (see :func:`run`)."""
 
     def __init__(self, scenario: Scenario, config: Path, duration_s: float, realtime: bool,
-                 record: Optional[str]) -> None:
+                 record: Optional[str], options: Optional[Dict[str, str]] = None) -> None:
         self.scenario = scenario
+        self.options = {name: json.dumps(value) for name, value in (options or {}).items()}
+        loop_priority = (options or {}).get('thread_priority',
+                                            scenario.controller['thread_priority'])
+        #: This process and the recorder: SCHED_FIFO below the loop (a measuring instrument
+        #: that must not lose messages under load, nor delay a tick).
+        self.watch_priority = max(0, loop_priority - WATCH_PRIORITY_BELOW)
         self.config = config
         self.realtime = realtime
         self.record = record
@@ -323,18 +382,24 @@ class ScenarioRun:
         self.watcher = Watcher(self.context, self.steps, self.period_ns, realtime, duration_s)
         self.executor = ros_common.make_executor(self.context)
         self.executor.add_node(self.watcher)
+        warning = apply_priority(self.watch_priority)
+        if warning is not None:
+            print('scenario: real time: %s' % warning, file=sys.stderr)
 
     def _commands(self) -> Dict[str, List[str]]:
         sim_time = 'false' if self.realtime else 'true'
         simulator = self.scenario.simulator_name
+        options = self.options
         return {
             'controller': node_command(NODE_MODULES['controller'], self.config, {
-                'use_sim_time': sim_time, 'trigger': 'timer' if self.realtime else 'state'}),
+                'use_sim_time': sim_time, 'trigger': 'timer' if self.realtime else 'state',
+                **options}),
             'reference': node_command(NODE_MODULES['reference'], self.config,
-                                      {'use_sim_time': sim_time}),
+                                      {'use_sim_time': sim_time, **options}),
             simulator: node_command('plant_sims.sim_node', self.config, {
                 'lockstep': 'false' if self.realtime else 'true',
-                'start_subscribers': '2' if self.record else '1'}, before=[simulator]),
+                'start_subscribers': '2' if self.record else '1', **options},
+                before=[simulator]),
         }
 
     def _start(self, name: str, command: List[str]) -> None:
@@ -368,7 +433,8 @@ class ScenarioRun:
             watcher.offer_topics()
             # Log times are the recorder's wall clock, as ros2 bag record's by default; the
             # stamps inside the messages carry the simulated time.
-            overrides = {'output': self.record, 'overwrite': 'true'}
+            overrides = {'output': self.record, 'overwrite': 'true',
+                         'thread_priority': str(self.watch_priority)}
             self.recorder = NodeProcess('recorder', node_command(NODE_MODULES['recorder'], None,
                                                                  overrides))
             self._spin_until(lambda: all(watcher.subscribed(topic, 'recorder')
@@ -394,6 +460,7 @@ class ScenarioRun:
             self._start(simulator, commands[simulator])
         self._spin_until(lambda: watcher.names is not None, 'the first tick')
         last_ticks, last_progress = -1, time.monotonic()
+        started, cpu_started = time.monotonic(), {p.name: p.cpu_s() for p in self.processes}
         while not watcher.done and not self.stop.requested:
             ticks = watcher.ticks
             if ticks != last_ticks:
@@ -403,7 +470,9 @@ class ScenarioRun:
                 raise RunError('the loop stalled at tick %d of %d (see the messages of the '
                                'nodes above)' % (ticks, self.steps))
             self.executor.spin_once(timeout_sec=0.05)
-        return summarise(watcher, self.scenario, self.period_ns, self.realtime)
+        elapsed = time.monotonic() - started
+        cpu = {p.name: (p.cpu_s() - cpu_started[p.name]) / elapsed for p in self.processes}
+        return summarise(watcher, self.scenario, self.period_ns, self.realtime, cpu)
 
     def close(self) -> Dict[str, int]:
         """Stop the loop's nodes, then the recorder (so it keeps the last messages)."""
@@ -442,7 +511,48 @@ def build_parser() -> argparse.ArgumentParser:
                         help='record the run to this MCAP file (recorder node)')
     parser.add_argument('--summary-json', metavar='FILE', type=Path, default=None,
                         help='also write the summary to this JSON file')
+    parser.add_argument('--thread-priority', type=int, default=None, metavar='N',
+                        help="the nodes' thread_priority: SCHED_FIFO 1-99, 0 normal "
+                        "(default: the files' or 50)")
+    parser.add_argument('--cpu-affinity', default=None, metavar='CPUS',
+                        help="the nodes' cpu_affinity, e.g. 1 or 0,1 (default: any)")
+    parser.add_argument('--lock-memory', action='store_true', default=None,
+                        help="the nodes' lock_memory: true (mlockall)")
     return parser
+
+
+def apply_priority(priority: int) -> Optional[str]:
+    """Run this process at SCHED_FIFO ``priority`` (0: as it is); return the refusal, or None."""
+    return realtime.apply(realtime.Options(priority)).warning()
+
+
+def realtime_options(args: argparse.Namespace) -> Dict[str, object]:
+    """
+    Return the real-time options of the command line: ``{parameter: value}`` for the nodes.
+
+    Raises
+    ------
+    ConfigError
+        For a value the parameters refuse (what is allowed, as the nodes say it).
+
+    """
+    specs = {spec.name: spec for spec in parameters.REALTIME}
+    given = {}
+    try:
+        if args.thread_priority is not None:
+            given['thread_priority'] = specs['thread_priority'].check(args.thread_priority)
+        if args.cpu_affinity is not None:
+            try:
+                cpus = [int(cpu) for cpu in args.cpu_affinity.split(',') if cpu.strip()]
+            except ValueError:
+                raise ValueError('cpu_affinity must be CPU numbers separated by commas (got '
+                                 '%r)' % args.cpu_affinity) from None
+            given['cpu_affinity'] = specs['cpu_affinity'].check(cpus)
+        if args.lock_memory:
+            given['lock_memory'] = True
+    except ValueError as error:
+        raise ConfigError('--%s' % str(error).replace('_', '-', 1)) from None
+    return given
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -454,7 +564,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         duration = scenario.scenario['duration_s'] if args.duration is None else args.duration
         if not duration > 0:
             raise ConfigError('--duration must be > 0 s (got %g)' % duration)
-        run = ScenarioRun(scenario, config, duration, args.realtime, args.record)
+        run = ScenarioRun(scenario, config, duration, args.realtime, args.record,
+                          realtime_options(args))
     except ConfigError as error:
         print('scenario: %s' % error, file=sys.stderr)
         return 1

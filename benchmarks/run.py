@@ -10,8 +10,10 @@ networks), ``callback`` (the controller node's own ``compute_time`` per law, in 
 ``rates`` (achieved rate, period jitter, missed ticks and CPU of the loop at 250, 500 and
 1000 Hz, per executor, against a bare rclpy timer), ``latency`` (state to effort, trigger=timer
 and trigger=state, against a bare echo), ``lockstep`` (simulated steps per wall second over DDS
-and offline). ``--quick`` runs a shorter version (under two minutes). Every figure is a median
-over repeats, and every ratio is taken between runs made back to back in this run.
+and offline), ``realtime`` (the wall-time loop under CPU load and ROS commands, with and
+without the real-time options, :mod:`benchmarks.realtime`). ``--quick`` runs a shorter version
+(under three minutes). Every figure is a median over repeats, and every ratio is taken between
+runs made back to back in this run.
 
 The ROS sections start the package's nodes as processes on the current ``ROS_DOMAIN_ID``
 (loopback only: set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, as the Makefile does) and stop
@@ -34,7 +36,7 @@ from benchmarks import compare, core
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-SECTIONS = ('core', 'callback', 'rates', 'latency', 'lockstep')
+SECTIONS = ('core', 'callback', 'rates', 'latency', 'lockstep', 'realtime')
 #: Scenario of the rate, latency and lockstep runs: Example 1 with Theorem 2.
 LOOP_SCENARIO = ROOT / 'config' / 'example1_f_g_unknown.yaml'
 #: Example 1 with Theorem 1, also run offline.
@@ -50,6 +52,16 @@ MISSED_PP_TARGET = 1.0           # missed ticks, percentage points above the flo
 JITTER_RATIO_TARGET = 1.5        # p99 jitter / floor's
 OFFLINE_TARGET = 50.0            # offline, multiple of real time at 1 kHz (retired)
 LOCKSTEP_TARGET = 2.0            # lockstep over DDS, multiple of real time at 1 kHz
+# Targets of issue #12: the wall-time loop with the options, a CPU-bound process on every core.
+RT_MISSED_PCT_TARGET = 0.5       # missed ticks, percent of the ticks
+RT_INTERVAL_TARGET_S = 5e-3      # longest interval between two ticks
+RT_RMS_RATIO_TARGET = 1.5        # RMS e after adaptation / the quiet run's
+#: Scenarios of the real-time section: Example 1 (Theorem 2) and the two-link arm (Theorem 3).
+REALTIME_SCENARIOS = (LOOP_SCENARIO, ROOT / 'config' / 'two_link.yaml')
+#: The options compared: the nodes' defaults (SCHED_FIFO 50) and normal scheduling.
+REALTIME_OPTIONS = {'off (thread_priority 0)': {'--thread-priority': '0'},
+                    'on (defaults: FIFO 50)': {},
+                    'on + lock_memory': {'--lock-memory': None}}
 
 
 @dataclass
@@ -68,6 +80,10 @@ class Settings:
     callback_laws: Sequence[str]
     lockstep_s: float
     offline_s: float
+    realtime_s: float = 20.0
+    realtime_scenarios: Sequence[Path] = REALTIME_SCENARIOS
+    realtime_loads: Sequence[str] = ('quiet', 'cpu', 'cpu+ros')
+    realtime_gc: bool = True
 
 
 FULL = Settings(ticks=3000, core_repeats=7, loop_repeats=3, window_s=5.0, warmup_s=1.0,
@@ -82,7 +98,9 @@ FULL = Settings(ticks=3000, core_repeats=7, loop_repeats=3, window_s=5.0, warmup
 QUICK = Settings(ticks=1000, core_repeats=3, loop_repeats=1, window_s=2.0, warmup_s=0.5,
                  rates=(250.0, 500.0, 1000.0), executors=('events',),
                  latency_executors=('events',), lockstep_executors=('events',),
-                 callback_laws=('theorem1',), lockstep_s=3.0, offline_s=2.0)
+                 callback_laws=('theorem1',), lockstep_s=3.0, offline_s=2.0,
+                 realtime_s=4.0, realtime_scenarios=(LOOP_SCENARIO,),
+                 realtime_loads=('quiet', 'cpu'), realtime_gc=False)
 
 
 def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
@@ -336,9 +354,85 @@ def bench_lockstep(settings: Settings, directory: Path) -> Section:
          'compute p99'), rows), verdicts)
 
 
+def _realtime_row(label: str, summary: dict) -> tuple:
+    trips = summary['watchdog_trips']
+    answers = summary['command_answers_s']
+    error = ', '.join('%.2e' % v for v in summary['rms_after'])
+    peak = ', '.join('%.2e' % v for v in summary['max_abs_error'])
+    return (label, '%.2f' % (100.0 * summary['missed_ticks'] / max(summary['ticks'], 1)),
+            '%.2f' % (summary['longest_interval_s'] * 1e3),
+            '%.2f' % (summary['jitter_p999_s'] * 1e3),
+            ' / '.join(str(v) for v in trips.values()), error, peak,
+            ' / '.join('%.0f' % (100 * v) for v in summary['cpu'].values()),
+            ('%.0f / %.0f' % (1e3 * float(np.median(answers)), 1e3 * max(answers))
+             if answers else ''))
+
+
+def bench_realtime(settings: Settings, directory: Path) -> Section:
+    """Measure the wall-time loop under load with and without the real-time options."""
+    from adaptive_rbf_control.config import load_scenario
+    from benchmarks import realtime
+    rows, verdicts = [], []
+    for config in settings.realtime_scenarios:
+        gain = ['/controller', 'kv', repr(float(load_scenario(config).controller['kv']))]
+        quiet_rms = None
+        for load in settings.realtime_loads:
+            for label, options in REALTIME_OPTIONS.items():
+                if 'lock_memory' in label and (load != 'cpu' or not settings.realtime_gc):
+                    continue
+                _log('realtime %s, %s, %s' % (config.name, load, label))
+                summary = realtime.run_case(config, load, settings.realtime_s, directory,
+                                            options, gain=gain)
+                rows.append((config.name, load) + _realtime_row(label, summary))
+                rms = max(summary['rms_after'])
+                if load == 'quiet' and label.startswith('on ('):
+                    quiet_rms = rms
+                if load == 'cpu' and label.startswith('on ('):
+                    missed_pct = 100.0 * summary['missed_ticks'] / max(summary['ticks'], 1)
+                    ratio = rms / quiet_rms if quiet_rms else math.nan
+                    trips = sum(summary['watchdog_trips'].values())
+                    ok = (missed_pct < RT_MISSED_PCT_TARGET
+                          and summary['longest_interval_s'] <= RT_INTERVAL_TARGET_S
+                          and trips == 0 and ratio <= RT_RMS_RATIO_TARGET)
+                    verdicts.append(
+                        'real time, %s, options on, a CPU-bound process on every core: '
+                        'missed %.2f %% (target < %g %%), longest interval %.2f ms (target '
+                        '<= %g ms), %d watchdog trips (target 0), RMS e after %.2fx the quiet '
+                        "run's (target <= %gx): %s" % (
+                            config.name, missed_pct, RT_MISSED_PCT_TARGET,
+                            summary['longest_interval_s'] * 1e3, RT_INTERVAL_TARGET_S * 1e3,
+                            trips, ratio, RT_RMS_RATIO_TARGET, _verdict(ok)))
+    if settings.realtime_gc:
+        for mode in ('slack', 'freeze', 'python'):
+            _log('realtime gc %s' % mode)
+            summary = realtime.run_case(LOOP_SCENARIO, 'cpu', settings.realtime_s, directory,
+                                        {}, gc_mode=mode)
+            rows.append((LOOP_SCENARIO.name, 'cpu') + _realtime_row(
+                'on, ADAPTIVE_RBF_GC=%s' % mode, summary))
+    text = ('Each row: `python -m adaptive_rbf_control.scenario <scenario> --realtime '
+            '--duration %g [options]` (simulator `lockstep:=false`, controller '
+            '`trigger:=timer`, 1 kHz; the runner and its watcher at SCHED_FIFO 10 below the '
+            'nodes) under a load: quiet; cpu, `python -c "while True: pass"` on each core; '
+            'cpu+ros, the same and every %g s a fresh process that sets the running '
+            "controller's kv to its value and describes it (`python -m benchmarks.realtime "
+            'command`; its two answer times, median / max). Options off: `--thread-priority '
+            '0`; on: the defaults (SCHED_FIFO 50 on every thread of the three nodes); '
+            '`--lock-memory` adds mlockall. The garbage collector rows set ADAPTIVE_RBF_GC '
+            '(slack, the default: start-up frozen, collections between callbacks; freeze: '
+            "start-up frozen, Python's own collections; python: untouched). Missed ticks in "
+            'percent of the ticks; tick intervals from the dt of the internals; watchdog trips '
+            'controller / simulator; RMS e after rms_after_s and max |e| over the run; CPU in '
+            'percent of a core, controller / simulator / reference.' % (
+                settings.realtime_s, realtime.COMMAND_PERIOD_S))
+    return Section('Real time under load', text, table(
+        ('scenario', 'load', 'options', 'missed %', 'longest interval ms',
+         'jitter p99.9 ms', 'watchdog trips', 'RMS e after', 'max abs e', 'CPU %',
+         'command answer ms'), rows), verdicts)
+
+
 RUNNERS: Dict[str, Callable[[Settings, Path], Section]] = {
     'core': bench_core, 'callback': bench_callback, 'rates': bench_rates,
-    'latency': bench_latency, 'lockstep': bench_lockstep}
+    'latency': bench_latency, 'lockstep': bench_lockstep, 'realtime': bench_realtime}
 
 
 def machine() -> List[str]:
@@ -388,7 +482,7 @@ def render(sections: Sequence[Section], command: str, machine_lines: Sequence[st
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser."""
     parser = argparse.ArgumentParser(prog='benchmarks.run', description=__doc__.split('\n')[1])
-    parser.add_argument('--quick', action='store_true', help='a shorter run (< 2 minutes)')
+    parser.add_argument('--quick', action='store_true', help='a shorter run (< 3 minutes)')
     parser.add_argument('--sections', default=','.join(SECTIONS),
                         help='comma-separated sections to run (default: all of %s)'
                         % ', '.join(SECTIONS))

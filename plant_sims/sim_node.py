@@ -15,7 +15,7 @@ import sys
 import time
 from typing import List, Optional
 
-from adaptive_rbf_control import cdr, parameters, ros_common, timebase
+from adaptive_rbf_control import cdr, parameters, realtime, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
 from diagnostic_msgs.msg import DiagnosticArray
 from plant_sims.simulation import SimulationLoop
@@ -54,6 +54,7 @@ class SimulatorNode(Node):
                  argv: Optional[List[str]] = None) -> None:
         super().__init__(node_name)
         values, sources = ros_common.declare_table(self, parameters.SIMULATOR, argv)
+        self.realtime_options = realtime.Options.of(values)
         try:
             self._loop = loop = SimulationLoop(values, plant_name, self,
                                                lambda: self.get_clock().now().nanoseconds)

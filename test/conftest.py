@@ -121,12 +121,12 @@ def rclpy_context(ros_env):
 class NodeProcess:
     """A ROS 2 process started by a test, its stdout and stderr in files."""
 
-    def __init__(self, name: str, args, env: dict, directory: Path) -> None:
+    def __init__(self, name: str, args, env: dict, directory: Path, prefix=()) -> None:
         self.name = name
         self.stdout_path = directory / ('%s.out' % name)
         self.stderr_path = directory / ('%s.err' % name)
         with open(self.stdout_path, 'w') as out, open(self.stderr_path, 'w') as err:
-            self.popen = subprocess.Popen([sys.executable, *args], env=env, stdout=out,
+            self.popen = subprocess.Popen([*prefix, sys.executable, *args], env=env, stdout=out,
                                           stderr=err, stdin=subprocess.DEVNULL, cwd=ROOT)
 
     def stdout(self) -> str:
@@ -166,14 +166,14 @@ class NodeProcess:
 @pytest.fixture
 def node_processes(ros_env, tmp_path):
     """
-    Yield ``start(name, *args)``: run ``python *args`` as a process in the test's domain.
+    Yield ``start(name, *args, prefix=())``: run ``*prefix python *args`` in the test's domain.
 
     Processes still running at the end of the test get SIGINT, then SIGKILL after 10 s.
     """
     started = []
 
-    def start(name: str, *args: str) -> NodeProcess:
-        process = NodeProcess(name, args, ros_env, tmp_path)
+    def start(name: str, *args: str, prefix=()) -> NodeProcess:
+        process = NodeProcess(name, args, ros_env, tmp_path, prefix)
         started.append(process)
         return process
 

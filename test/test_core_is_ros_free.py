@@ -17,6 +17,7 @@ CORE = ('adaptive_rbf_control.rbf', 'adaptive_rbf_control.filtered_error',
         'adaptive_rbf_control.recording.reader', 'adaptive_rbf_control.figures',
         'adaptive_rbf_control.paper', 'adaptive_rbf_control.replay.cli',
         'adaptive_rbf_control.cdr', 'adaptive_rbf_control.choices', 'adaptive_rbf_control.loop',
+        'adaptive_rbf_control.realtime',
         'plant_sims', 'plant_sims.build', 'plant_sims.simulation', 'plant_sims.integrator',
         'plant_sims.disturbances', 'plant_sims.benchmark', 'plant_sims.mems',
         'plant_sims.two_link')
@@ -37,7 +38,8 @@ def test_importing_does_not_import_rclpy(module):
 NEUTRAL = {'adaptive_rbf_control', 'adaptive_rbf_control.parameters',
            'adaptive_rbf_control.config', 'adaptive_rbf_control.timebase',
            'adaptive_rbf_control.cdr', 'adaptive_rbf_control.guards',
-           'adaptive_rbf_control.ros_common', 'adaptive_rbf_control.choices'}
+           'adaptive_rbf_control.ros_common', 'adaptive_rbf_control.choices',
+           'adaptive_rbf_control.realtime'}
 
 
 @pytest.mark.parametrize('module', ['plant_sims', 'plant_sims.build', 'plant_sims.simulation',

@@ -426,7 +426,7 @@ def _parameter_cases() -> list:
     cases = []
     for spec in parameters.law_table(parameters.defaults(parameters.CONTROLLER)['law']):
         if spec.read_only:
-            cases.append((spec.name, spec.default, 'read-only'))
+            cases.append((spec.name, spec.default or [0], 'read-only'))
             continue
         cases.append((spec.name, _WRONG_TYPE[spec.kind], 'Wrong parameter type'))
         for value in _out_of_range(spec):

@@ -12,13 +12,14 @@ from pathlib import Path
 import sys
 import types
 
-from adaptive_rbf_control.parameters import SIMULATORS
+from adaptive_rbf_control.parameters import REALTIME, SIMULATORS
 import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / 'launch' / 'scenario.launch.py'
 CONFIGS = sorted((ROOT / 'config').glob('*.yaml'))
+_UNSET = {'thread_priority': '', 'cpu_affinity': '', 'lock_memory': ''}
 
 
 class _Recorded:
@@ -88,7 +89,8 @@ def test_arguments_and_defaults(launch_module):
     actions = description.args[0]
     arguments = {a.args[0]: a.kwargs['default_value'] for a in actions
                  if 'default_value' in a.kwargs}
-    assert arguments == {'config': 'example1_f_g_unknown.yaml', 'realtime': 'false'}
+    assert arguments == {'config': 'example1_f_g_unknown.yaml', 'realtime': 'false',
+                         'thread_priority': '', 'cpu_affinity': '', 'lock_memory': ''}
     assert (ROOT / 'config' / arguments['config']).is_file()
 
 
@@ -96,7 +98,8 @@ def test_arguments_and_defaults(launch_module):
 @pytest.mark.parametrize('realtime', ['false', 'true'])
 def test_scenario_nodes(launch_module, config, realtime):
     """Each scenario starts controller, reference and its plant's simulator on its file."""
-    nodes = launch_module.loop_nodes({'config': str(config), 'realtime': realtime})
+    nodes = launch_module.loop_nodes({'config': str(config), 'realtime': realtime,
+                                      **_UNSET})
     plant = yaml.safe_load(config.read_text())['scenario']['ros__parameters']['plant']
     by_name = {node.kwargs['name']: node.kwargs for node in nodes}
     assert set(by_name) == {'controller', 'reference', SIMULATORS[plant]}
@@ -109,6 +112,24 @@ def test_scenario_nodes(launch_module, config, realtime):
         'use_sim_time': not wall, 'trigger': 'timer' if wall else 'state'}
     assert by_name['reference']['parameters'][1] == {'use_sim_time': not wall}
     assert by_name[SIMULATORS[plant]]['parameters'][1] == {'lockstep': not wall}
+
+
+@pytest.mark.parametrize('given, passed', [
+    (_UNSET, {}),
+    ({'thread_priority': '80', 'cpu_affinity': '[0, 1]', 'lock_memory': 'true'},
+     {'thread_priority': 80, 'cpu_affinity': [0, 1], 'lock_memory': True}),
+    ({**_UNSET, 'thread_priority': '0', 'cpu_affinity': '1'},
+     {'thread_priority': 0, 'cpu_affinity': [1]}),
+])
+def test_realtime_options_reach_every_node(launch_module, given, passed):
+    """The real-time options given go to the three nodes, typed as the parameters are."""
+    nodes = launch_module.loop_nodes({'config': str(CONFIGS[0]), 'realtime': 'true', **given})
+    for node in nodes:
+        overrides = node.kwargs['parameters'][1]
+        assert {k: overrides[k] for k in overrides if k in _UNSET} == passed
+    specs = {spec.name: spec for spec in REALTIME}
+    for name, value in passed.items():
+        assert specs[name].check(value) == value
 
 
 def test_config_by_name_is_found_in_the_share(launch_module, monkeypatch, tmp_path):

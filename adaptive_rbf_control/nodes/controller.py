@@ -19,7 +19,7 @@ import sys
 import time
 from typing import List, Optional
 
-from adaptive_rbf_control import cdr, parameters, ros_common, timebase
+from adaptive_rbf_control import cdr, parameters, realtime, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
 from adaptive_rbf_control.loop import ControllerLoop
 from diagnostic_msgs.msg import DiagnosticArray
@@ -67,6 +67,7 @@ class ControllerNode(Node):
         super().__init__('controller')
         # Only the parameters of the law's own table are declared (parameters.law_table).
         values, sources = ros_common.declare_table(self, parameters.CONTROLLER, argv)
+        self.realtime_options = realtime.Options.of(values)
         table = parameters.law_table(values['law'])
         period_ns = timebase.period_ns(values['rate_hz'])
         timeout_ns = round(values['state_timeout_s'] * timebase.NS_PER_S)

@@ -20,7 +20,7 @@ import sys
 import time
 from typing import Dict, List, Optional, Tuple
 
-from adaptive_rbf_control import parameters, ros_common
+from adaptive_rbf_control import parameters, realtime, ros_common
 from adaptive_rbf_control.config import check_parameter_files, ConfigError
 from adaptive_rbf_control.recording.definitions import message_class
 from adaptive_rbf_control.recording.metadata import (
@@ -111,6 +111,7 @@ class Recorder(Node):
         # Declared from the table, as the other nodes are: a wrong type, a value out of range
         # or an unknown key in a parameters file stops the recorder with one line.
         values, _ = ros_common.declare_table(self, parameters.RECORDER)
+        self.realtime_options = realtime.Options.of(values)
         output = values['output'] or datetime.now().strftime('recording_%Y%m%d-%H%M%S.mcap')
         self._wanted = [self.resolve_topic_name(name) for name in values['topics']]
         self._discovery_timeout = values['discovery_timeout_s']

@@ -17,7 +17,7 @@ The design notes are in ``docs/DESIGN.md``.
 import sys
 from typing import Dict, List, Optional
 
-from adaptive_rbf_control import cdr, factory, parameters, ros_common, timebase
+from adaptive_rbf_control import cdr, factory, parameters, realtime, ros_common, timebase
 from adaptive_rbf_control.config import ConfigError
 from plant_sims import make_plant
 from rclpy.node import Node
@@ -45,6 +45,7 @@ class ReferenceNode(Node):
     def __init__(self, argv: Optional[List[str]] = None) -> None:
         super().__init__('reference')
         values, sources = ros_common.declare_table(self, parameters.REFERENCE, argv)
+        self.realtime_options = realtime.Options.of(values)
         try:
             self._plant = make_plant(values['plant'])
             self._reference = factory.make_reference(values, self._plant)
