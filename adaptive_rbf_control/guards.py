@@ -184,7 +184,8 @@ class Watchdog:
     Trip when nothing valid has been fed for ``timeout_ns``; count the episodes.
 
     Times are a monotonic clock's integer nanoseconds, passed in by the caller. The watchdog
-    is armed by the first :meth:`feed`: before that there is nothing to go stale.
+    is armed by the first :meth:`feed`: before that there is nothing to go stale. Time the
+    caller itself was not running can be left out of the silence (:meth:`excuse`).
 
     Attributes
     ----------
@@ -193,7 +194,10 @@ class Watchdog:
     episodes : int
         How many times it has tripped.
     tripped_ns : int or None
-        When the current or last episode began (the last feed plus the timeout).
+        When the current or last episode began (the last feed plus the timeout and the time
+        excused).
+    excused_ns : int
+        Time since the last feed left out of the silence.
 
     """
 
@@ -203,10 +207,12 @@ class Watchdog:
         self.tripped = False
         self.episodes = 0
         self.tripped_ns: Optional[int] = None
+        self.excused_ns = 0
 
     def feed(self, now_ns: int) -> Optional[int]:
         """Record a valid input; return the length (ns) of the episode it ends, else None."""
         self.last_fed_ns = now_ns
+        self.excused_ns = 0
         if not self.tripped:
             return None
         self.tripped = False
@@ -216,12 +222,17 @@ class Watchdog:
         """Return True exactly when this call finds the timeout newly passed."""
         if self.tripped or self.last_fed_ns is None:
             return False
-        if now_ns - self.last_fed_ns <= self.timeout_ns:
+        if now_ns - self.last_fed_ns - self.excused_ns <= self.timeout_ns:
             return False
         self.tripped = True
         self.episodes += 1
-        self.tripped_ns = self.last_fed_ns + self.timeout_ns
+        self.tripped_ns = self.last_fed_ns + self.excused_ns + self.timeout_ns
         return True
+
+    def excuse(self, ns: int) -> None:
+        """Leave ``ns`` more of the time since the last feed out of the silence (if untripped)."""
+        if self.last_fed_ns is not None and not self.tripped:
+            self.excused_ns += max(int(ns), 0)
 
     def age_s(self, now_ns: int) -> float:
         """Return the time since the last feed (s), infinite before the first."""

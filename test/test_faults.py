@@ -202,6 +202,10 @@ def test_guards_say_what_is_wrong():
     assert not watchdog.check(10) and watchdog.check(11) and not watchdog.check(12)
     assert watchdog.tripped and watchdog.episodes == 1 and watchdog.tripped_ns == 10
     assert watchdog.feed(30) == 20 and not watchdog.tripped and watchdog.feed(31) is None
+    watchdog.excuse(5)  # time the watcher was not running is not silence
+    assert not watchdog.check(46) and watchdog.check(47) and watchdog.tripped_ns == 46
+    watchdog.excuse(100)  # tripped: the episode has begun
+    assert watchdog.feed(50) == 4 and watchdog.excused_ns == 0 and watchdog.check(61)
 
 
 def test_recorder_table_defaults_are_the_writer_defaults():
