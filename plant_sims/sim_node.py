@@ -116,7 +116,7 @@ class SimulatorNode(Node):
         self._loop.on_wall_tick(time.monotonic_ns())
 
     def finish(self) -> None:
-        """Say how many wall-time periods missed the effort of their own state."""
+        """Log the wall-time summary: late efforts, effort timeouts, own stalls."""
         summary = self._loop.summary()
         if summary is not None:
             self.get_logger().info(summary)

@@ -3,13 +3,14 @@ The simulator's loop apart from ROS: what a simulator node decides (ROS-free).
 
 The node decodes each ``effort`` (:mod:`adaptive_rbf_control.cdr`) and hands it to a
 `SimulationLoop` with a monotonic clock's integer nanoseconds; the loop steps the plant in
-lockstep (one period per effort) or in wall time, watches the effort, and publishes, logs and
-reports through the node's `SimulationOutputs`::
+lockstep (one period per effort) or in wall time, watches the effort, tells its own stalls (its
+wall ticks late) from the controller's absence, and publishes, logs and reports through the
+node's `SimulationOutputs`::
 
     loop = SimulationLoop(values, 'benchmark', outputs=node, clock_ns=node_clock_ns)
     loop.on_effort(cdr.joint_state(data), time.monotonic_ns())
 
-The design is in docs/DESIGN.md, "Control loop".
+The design is in docs/DESIGN.md, "Control loop" ("Simulator").
 """
 
 import time
@@ -107,6 +108,9 @@ class SimulationLoop:
         self._stamp_ns = 0  # stamp of the latest state published
         self._waiting = False
         self.late_efforts = 0
+        self.own_stalls = 0  # wall ticks more than half a period late, from the first effort
+        self.max_tick_interval_ns = 0
+        self._tick_ns: Optional[int] = None  # the previous wall tick (monotonic)
         self.periods = 0
         self._have_effort = False
         self.failed = False
@@ -218,11 +222,33 @@ class SimulationLoop:
             self._publish_step(now_ns, clock=True)
 
     # ------------------------------------------------------------------ wall time
+    def _own_stall(self, now_ns: int) -> bool:
+        """
+        Measure the interval since the previous wall tick; return whether it is an own stall.
+
+        A tick more than half a period late (interval > 1.5 periods) is a stall of the
+        simulator's own: it is counted, and of the time since the last effort within the
+        interval only one period counts towards the controller's silence.
+        """
+        previous_ns, self._tick_ns = self._tick_ns, now_ns
+        if previous_ns is None:
+            return False
+        interval_ns = now_ns - previous_ns
+        self.max_tick_interval_ns = max(self.max_tick_interval_ns, interval_ns)
+        if 2 * interval_ns <= 3 * self.period_ns:
+            return False
+        self.own_stalls += 1
+        silent_since_ns = max(previous_ns, self.watchdog.last_fed_ns)
+        self.watchdog.excuse(now_ns - silent_since_ns - self.period_ns)
+        return True
+
     def on_wall_tick(self, now_ns: int) -> None:
         """Wall time: integrate the period due (waiting for its effort until the next tick)."""
         if self.failed or not self._have_effort:
+            self._tick_ns = now_ns
             self._publish_state(self._clock_ns(), now_ns)  # at rest, t = 0
             return
+        stalled = self._own_stall(now_ns)
         tripped = self.watchdog.check(now_ns)
         if tripped and not self.hold:
             self.latest[:] = 0.0
@@ -232,11 +258,11 @@ class SimulationLoop:
             self._start_ns = now_ns - self.period_ns // 2
         elif self.watchdog.tripped:
             self._waiting = False  # no effort is on its way: integrate the safe one at once
-        elif self._waiting:
+        elif self._waiting and not stalled:
             self._waiting = False  # the deadline: go on with the latest effort
             self.late_efforts += 1
         elif self._latest_ns != self._published_ns:
-            self._waiting = True  # the effort of the latest state is still on its way
+            self._waiting = True  # on its way, or unread after an own stall: until the next tick
             return
         self._step_wall(now_ns)
         if tripped:  # reported after the step: logging takes longer than a period
@@ -268,7 +294,7 @@ class SimulationLoop:
 
     # ------------------------------------------------------------------ reports
     def diagnostics(self, now_ns: int) -> Status:
-        """Return the simulation's status: the effort watchdog, refusals."""
+        """Return the simulation's status: the effort watchdog, refusals, own stalls."""
         level, message = OK, 'running'
         silence = self.watchdog.age_s(now_ns)
         if self.failed:
@@ -289,14 +315,19 @@ class SimulationLoop:
             ('rejected_efforts', str(self.rejected_efforts)),
             ('last_rejection', self.last_rejection),
             ('late_efforts', str(self.late_efforts)),
+            ('own_stalls', str(self.own_stalls)),
+            ('max_tick_interval_s', '%.6f' % (self.max_tick_interval_ns / timebase.NS_PER_S)),
             ('since_effort_s', '%.6f' % silence),
             ('safe_effort', self.values['safe_effort']),
         )
         return Status(level, message, entries)
 
     def summary(self) -> Optional[str]:
-        """Return how many wall-time periods had the effort of their own state (or None)."""
+        """Return the wall-time periods with their own state's effort and the stalls (or None)."""
         if self.lockstep or not self.periods:
             return None
         return '%d of %d periods integrated with the effort of their own state; %d ' \
-            'late_efforts' % (self.periods - self.late_efforts, self.periods, self.late_efforts)
+            'late_efforts (the controller late), %d effort_timeouts (the controller absent), ' \
+            '%d own_stalls (the simulator late; longest tick interval %.1f ms)' % (
+                self.periods - self.late_efforts, self.periods, self.late_efforts,
+                self.watchdog.episodes, self.own_stalls, self.max_tick_interval_ns / 1e6)

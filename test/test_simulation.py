@@ -1,4 +1,4 @@
-"""The simulator's loop core without ROS: lockstep and wall-time stepping, the effort watchdog."""
+"""The simulator's loop core without ROS: lockstep, wall time, effort watchdog, own stalls."""
 
 import math
 
@@ -14,6 +14,7 @@ import pytest
 
 PERIOD_NS = 1_000_000
 TIMEOUT_NS = 20_000_000
+STALL_NS = 50_000_000  # a stall of the simulator's own, as measured under parameter calls
 
 
 class Outputs:
@@ -177,7 +178,8 @@ def test_wall_time_rests_until_the_first_effort_then_steps_each_period():
     assert loop.late_efforts == 1 and loop.simulator.step_index == 3
     assert out.states[-1].effort == (1.0,)  # the latest there is
     assert loop.summary() == '2 of 3 periods integrated with the effort of their own state; ' \
-        '1 late_efforts'
+        '1 late_efforts (the controller late), 0 effort_timeouts (the controller absent), ' \
+        '1 own_stalls (the simulator late; longest tick interval 2.0 ms)'  # no tick at 0
 
 
 def test_wall_time_catches_up_at_most_max_catch_up_periods():
@@ -228,3 +230,134 @@ def test_stamps_never_go_back():
     clock.t_ns = 10 * PERIOD_NS + 1000
     loop.on_wall_tick(0)  # t_0 lies half a period before: earlier than the state at rest
     assert [stamp(s) for s in out.states] == [10 * PERIOD_NS] * 2
+
+
+# ---------------------------------------------------------------------- wall time: own stalls
+def answered_loop(ticks, u=(0.75,), **overrides):
+    """
+    Return a wall-time loop whose controller answered each state at once, then went quiet.
+
+    Parameters
+    ----------
+    ticks : int
+        Ticks 0 to ``ticks`` ms are made; the states of the first ``ticks`` are answered with
+        ``u`` 0.1 µs after they are out, the last one's is not (yet).
+    u : tuple of float
+        The effort.
+    **overrides
+        Simulator parameters.
+
+    Returns
+    -------
+    tuple
+        The loop, its outputs and its ROS clock, as `make_loop` returns them.
+
+    """
+    loop, out, clock = make_loop(**overrides)
+    loop.on_effort(effort(0, u), 0)
+    for k in range(ticks + 1):
+        clock.t_ns = k * PERIOD_NS
+        loop.on_wall_tick(clock.t_ns)
+        if k < ticks:
+            loop.on_effort(effort(stamp(out.states[-1]), u), clock.t_ns + 100)
+    return loop, out, clock
+
+
+@pytest.mark.parametrize('delivered', ['after the tick', 'before the tick',
+                                       'after the tick, the simulator waiting'])
+def test_an_own_stall_integrates_the_held_effort_without_tripping(delivered):
+    """
+    A 50 ms stall of the simulator's own is integrated with the effort last received.
+
+    The effort of the state published just before the stall is read only after it (it waited
+    in DDS): right after the tick that wakes the simulator, right before it, or right after it
+    while the simulator was already waiting for that effort when it stalled. No trip, no late
+    effort: the catch-up periods are integrated with that effort, bit for bit.
+    """
+    ticks = 10
+    loop, out, clock = answered_loop(ticks)
+    last_ns = ticks * PERIOD_NS
+    if delivered.endswith('waiting'):
+        last_ns += PERIOD_NS
+        loop.on_wall_tick(last_ns)  # the effort is not in: it waits
+        assert len(out.states) == ticks + 1
+    pending = effort(stamp(out.states[-1]), (0.5,))
+    wake_ns = last_ns + STALL_NS
+    clock.t_ns = wake_ns
+    if delivered == 'before the tick':
+        loop.on_effort(pending, wake_ns)
+        loop.on_wall_tick(wake_ns + 100)
+    else:
+        loop.on_wall_tick(wake_ns)
+        loop.on_effort(pending, wake_ns + 100)
+    reference = make_simulator(loop.values, make_plant('benchmark'))
+    for u in [0.75] * ticks + [0.5] * MAX_CATCH_UP:
+        reference.advance(np.array([u]))
+    assert loop.simulator.step_index == ticks + MAX_CATCH_UP
+    assert out.states[-1].position == tuple(reference.joint_state()[0])
+    assert out.states[-1].effort == (0.5,)
+    assert not loop.watchdog.tripped and out.logs == [] and out.reports == 0
+    entries = dict(loop.diagnostics(wake_ns + 100).entries)
+    assert (entries['own_stalls'], entries['effort_timeouts'], entries['safe_periods'],
+            entries['late_efforts']) == ('1', '0', '0', '0')
+    assert float(entries['max_tick_interval_s']) >= STALL_NS / NS_PER_S
+    assert loop.diagnostics(wake_ns + 100).level == OK
+
+
+@pytest.mark.parametrize('stall_ns', [0, STALL_NS])
+@pytest.mark.parametrize('safe_effort, integrated', [('zero', 0.0), ('hold', 0.75)])
+def test_a_silent_controller_trips_after_the_timeout_of_awake_time(stall_ns, safe_effort,
+                                                                   integrated):
+    """
+    A controller that stops answering trips the watchdog after the same ticks, stall or not.
+
+    After the last effort the simulator ticks every period, or stalls 50 ms first and then
+    does: of the stall only one period counts as silence, so the trip comes on the same tick
+    counted from the last effort, and from it on the safe effort is integrated.
+    """
+    ticks = 10
+    loop, out, clock = answered_loop(ticks, safe_effort=safe_effort)
+    now_ns = ticks * PERIOD_NS + (stall_ns or PERIOD_NS)
+    for awake_ticks in range(1, 100):
+        clock.t_ns = now_ns
+        loop.on_wall_tick(now_ns)
+        if loop.watchdog.tripped:
+            break
+        now_ns += PERIOD_NS
+    assert awake_ticks == TIMEOUT_NS // PERIOD_NS
+    assert {state.effort for state in out.states[:-1]} == {(0.75,)}  # the stall's periods too
+    assert out.logs[-1][0] == 'warning' and out.logs[-1][1].startswith('no effort for 0.02 s')
+    assert out.states[-1].effort == (integrated,) and loop.safe_periods >= 1
+    entries = dict(loop.diagnostics(now_ns).entries)
+    assert (entries['own_stalls'], entries['effort_timeouts']) == (
+        '1' if stall_ns else '0', '1')
+    assert int(entries['late_efforts']) > 0
+    assert loop.diagnostics(now_ns).level == ERROR
+    assert loop.summary().endswith('1 effort_timeouts (the controller absent), %d own_stalls '
+                                   '(the simulator late; longest tick interval %.1f ms)' % (
+                                       1 if stall_ns else 0,
+                                       (stall_ns or PERIOD_NS) / 1e6))
+
+
+@pytest.mark.parametrize('interval_ns, stalls', [(3 * PERIOD_NS // 2, 0),
+                                                 (3 * PERIOD_NS // 2 + 1, 1)])
+def test_an_own_stall_is_a_tick_more_than_half_a_period_late(interval_ns, stalls):
+    """A tick interval over 1.5 periods is an own stall (the rule of `TickClock`), not less."""
+    loop, out, _ = answered_loop(3)
+    loop.on_effort(effort(stamp(out.states[-1])), 3 * PERIOD_NS + 100)
+    loop.on_wall_tick(3 * PERIOD_NS + interval_ns)
+    entries = dict(loop.diagnostics(3 * PERIOD_NS + interval_ns).entries)
+    assert entries['own_stalls'] == str(stalls)
+    assert entries['max_tick_interval_s'] == '%.6f' % (interval_ns / NS_PER_S)
+    assert loop.simulator.step_index == 5 and loop.late_efforts == 0
+
+
+def test_lockstep_measures_no_own_stall():
+    """Lockstep has no wall ticks: its diagnostics say no own stall, however late a watch."""
+    loop, _, _ = make_loop(lockstep=True)
+    loop.watch(0, 1)
+    loop.watch(STALL_NS, 1)
+    loop.on_effort(effort(0), STALL_NS)
+    entries = dict(loop.diagnostics(STALL_NS).entries)
+    assert (entries['own_stalls'], entries['max_tick_interval_s']) == ('0', '0.000000')
+    assert loop.summary() is None
