@@ -787,6 +787,52 @@ def test_controller_killed_the_simulator_applies_zero(node_processes, probe, rec
 
 
 @pytest.mark.ros
+def test_a_stopped_simulator_is_not_a_missing_controller(node_processes, probe,
+                                                         record_property):
+    """
+    Wall time: SIGSTOP the simulator for 2 s, twice its effort timeout, while efforts answer it.
+
+    A process descheduled, scaled up: the probe answers each state with an effort of 0.5
+    stamped as the state, as a controller would (its own lateness on a loaded machine stays
+    far below the 1 s timeout). On waking, the simulator counts the stall as its own
+    (``own_stalls``), its watchdog does not trip, and the periods due are integrated with the
+    effort it held.
+    """
+    from sensor_msgs.msg import JointState
+    simulator = node_processes('siso_sim', *SIMULATOR, 'siso_sim', '--ros-args',
+                               '-p', 'lockstep:=false', '-p', 'effort_timeout_s:=1.0')
+
+    def answer(msg) -> None:
+        probe.effort_pub.publish(JointState(header=msg.header, name=['u'], effort=[0.5]))
+
+    probe.node.create_subscription(JointState, 'state', answer, 10)
+    probe.spin_until(lambda: probe.first('state', _effort_is(0.5)), 'states under control')
+    controlled_ns = stamp_ns(probe.first('state', _effort_is(0.5))[1])
+    probe.spin_until(lambda: probe.status('siso_sim') is not None, 'diagnostics', 5.0)
+    stalls = int(_value(probe.status('siso_sim'), 'own_stalls'))
+    simulator.popen.send_signal(signal.SIGSTOP)
+    time.sleep(2.0)
+    simulator.popen.send_signal(signal.SIGCONT)
+    resumed = time.monotonic()
+
+    def reported() -> bool:  # the diagnostics timer may fire before the tick after the stall
+        status = probe.status('siso_sim', resumed)
+        return status is not None and float(_value(status, 'max_tick_interval_s')) >= 1.9
+
+    probe.spin_until(reported, 'the own stall on /diagnostics', 10.0)
+    status = probe.status('siso_sim', resumed)
+    assert int(_value(status, 'own_stalls')) > stalls, status
+    assert (_level(status), _value(status, 'effort_timeouts')) == ('OK', '0'), status
+    assert 'no effort for' not in simulator.stderr(), simulator.stderr()
+    assert all(list(m.effort) == [0.5] for m in probe.stamped('state', controlled_ns)), \
+        'a period was integrated with another effort than the one held'
+    record_property('simulator_own_stall_s', float(_value(status, 'max_tick_interval_s')))
+    _clean_exit(simulator, simulator.stop())
+    assert re.search(r'0 effort_timeouts .*[1-9]\d* own_stalls', simulator.stderr()), \
+        simulator.stderr()
+
+
+@pytest.mark.ros
 def test_lockstep_waits_for_the_effort_and_reports_the_stall(node_processes, probe):
     """Lockstep without a controller: nothing is integrated, the stall is reported, once."""
     simulator = node_processes('siso_sim', *SIMULATOR, 'siso_sim', '--ros-args', '-p',
