@@ -368,7 +368,8 @@ SIMULATOR = (
     _p('disturbance_frequencies_hz', [0.0], 'frequency of each sine (Hz)', read_only=True,
        **NON_NEGATIVE),
     _p('effort_timeout_s', WATCHDOG_TIMEOUT_S, 'watchdog: with no valid effort for this long '
-       '(wall time, s; at least 2 periods) the wall-time simulator integrates safe_effort '
+       "(s of the simulator's own running time: a stall of its own is not the controller's "
+       'silence; at least 2 periods) the wall-time simulator integrates safe_effort '
        'until an effort comes; in lockstep, which waits for each effort, it only reports the '
        'stall', read_only=True, **POSITIVE, high=60.0, relation=AtLeastPeriods('rate_hz')),
     _p('safe_effort', 'zero', 'effort integrated after effort_timeout_s: zero, or hold (the '

@@ -172,3 +172,45 @@ def test_an_unknown_mode_is_refused(monkeypatch):
     monkeypatch.setenv(realtime.GC_VARIABLE, 'never')
     with pytest.raises(ValueError, match='ADAPTIVE_RBF_GC must be one of slack, freeze'):
         realtime.Pauses()
+
+
+class _Silent:
+    """A node that publishes nothing: the loop's outputs, for counting what a tick leaves."""
+
+    def publish_effort(self) -> None:
+        pass
+
+    def publish_internals(self) -> None:
+        pass
+
+    def log(self, severity: str, text: str) -> None:
+        pass
+
+    def report(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize('law', ['theorem1', 'theorem2', 'pid'])
+def test_a_tick_leaves_no_cyclic_garbage(collector_state, law):
+    """What the collector would have to find after 1000 ticks: nothing (refcounts free it)."""
+    from adaptive_rbf_control import cdr
+    from adaptive_rbf_control.loop import ControllerLoop
+    values = {**parameters.defaults(parameters.law_table(law)), 'law': law}
+    loop = ControllerLoop(values, False, _Silent(), now_ns=0)
+    period = 1_000_000
+
+    def tick(k: int) -> None:
+        t_ns = k * period
+        sec, nanosec = divmod(t_ns, 10 ** 9)
+        loop.on_state(cdr.JointStateSample(sec, nanosec, ['x'], [0.1 + 1e-4 * k], [0.0], []),
+                      t_ns, t_ns)
+        loop.on_reference(cdr.TrajectorySample(sec, nanosec, ['x'], [([0.2], [0.0], [0.0], [])],
+                                               [0]), t_ns, t_ns)
+        loop.on_timer(t_ns, t_ns)
+    for k in range(1, 100):
+        tick(k)
+    gc.collect()
+    gc.disable()
+    for k in range(100, 1100):
+        tick(k)
+    assert loop.clock.ticks == 1099 and gc.collect() == 0
