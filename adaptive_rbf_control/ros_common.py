@@ -365,8 +365,8 @@ def run(node_factory: Callable[[], Node], name: str,
             print('%s: %s' % (name, error), file=sys.stderr)
             return 1
         executor.add_node(node)
-        start_realtime(node)
         pauses.start()
+        start_realtime(node)
         while not stop.requested and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
             pauses.slack()
