@@ -20,6 +20,8 @@ PROJECTIONS = ('discrete_safe', 'paper')
 ANTI_WINDUP = ('back_calculation', 'clamping')
 #: What a node applies when it has no valid command to apply.
 SAFE_EFFORTS = ('zero', 'hold')
+#: What the controller does when the reference stops coming while the state is valid.
+REFERENCE_LOSSES = ('hold', 'safe_effort')
 #: When the controller computes: on its timer or on each state.
 TRIGGERS = ('timer', 'state')
 #: Reference trajectories.

@@ -8,14 +8,15 @@ the node's `LoopOutputs`, and `ControllerLoop.diagnostics` returns the status as
     loop = ControllerLoop(values, sim_time=False, outputs=node)
     loop.on_state(cdr.joint_state(data), clock_ns, time.monotonic_ns())
 
-Its parts work alone: `TaylorShift`, `ReferenceHold`, `TickClock`, `SafeEffort`, `GainSwap`,
-`InputWatch`. The design is in docs/DESIGN.md, "Control loop".
+Its parts work alone: `TaylorShift`, `ReferenceHold`, `SetPointBlend`, `SetPointHold`,
+`TickClock`, `SafeEffort`, `GainSwap`, `InputWatch`. The design is in docs/DESIGN.md, "Control
+loop".
 """
 
 import math
 import struct
 import time
-from typing import Dict, List, Mapping, Optional, Protocol, Sequence, Tuple
+from typing import Callable, Dict, List, Mapping, Optional, Protocol, Sequence, Tuple
 
 from adaptive_rbf_control import cdr, factory, guards, parameters, timebase
 from adaptive_rbf_control.guards import ERROR, OK, Status, WARN
@@ -43,7 +44,8 @@ INPUTS = ('state', 'reference')
 
 __all__ = ['ControllerLoop', 'effort_limits', 'EFFORT_INTERNAL', 'ERROR', 'GainSwap',
            'InputWatch', 'LOOP_INTERNALS', 'LoopOutputs', 'MAX_REFERENCE_POINTS', 'OK',
-           'ReferenceHold', 'SafeEffort', 'Status', 'TaylorShift', 'TickClock', 'WARN']
+           'ReferenceHold', 'SafeEffort', 'SetPointBlend', 'SetPointHold', 'Status',
+           'TaylorShift', 'TickClock', 'WARN']
 
 Fields = Sequence[Sequence[float]]  # a point's (positions, velocities, accelerations, effort)
 
@@ -124,6 +126,8 @@ class ReferenceHold:
     """
     The reference the loop follows: the latest message's first point and, by instant, points.
 
+    The latest message's last point is kept too: the one :class:`SetPointHold` holds.
+
     Parameters
     ----------
     shift : TaylorShift
@@ -139,6 +143,8 @@ class ReferenceHold:
         The latest message's first point (its fields), None before one or after `clear`.
     point_ns : int
         Its instant (-1 without one).
+    last_point : tuple or None
+        The latest message's last point (its fields; the first for a message of one point).
     held : dict of int to numpy.ndarray
         The points by instant, oldest first (instants never go back).
 
@@ -151,6 +157,7 @@ class ReferenceHold:
         self._max_points = max_points
         self.point: Optional[Fields] = None
         self.point_ns = -1
+        self.last_point: Optional[Fields] = None
         self.held: Dict[int, np.ndarray] = {}
         self._until_ns = -1  # the latest instant held so far
 
@@ -165,6 +172,7 @@ class ReferenceHold:
         first_ns = stamp_ns + times_from_start[0]
         self.point = points[0]
         self.point_ns = first_ns
+        self.last_point = points[-1]
         if self._by_instant:
             held = self.held
             for offset, fields in zip(times_from_start, points):
@@ -191,8 +199,224 @@ class ReferenceHold:
         """Forget every point: a new time base."""
         self.point = None
         self.point_ns = -1
+        self.last_point = None
         self.held.clear()
         self._until_ns = -1
+
+
+class SetPointBlend:
+    """
+    A move of each output from its y^(0..N) to a point at rest, by instant.
+
+    Over the duration T from its start, y_i(s) (s the time since the start) is the polynomial
+    of degree 2N + 1 with the start's y, y', ..., y^(N) at s = 0 and the end point, its
+    derivatives 1..N zero, at s = T: for N = 2 the minimum-jerk quintic. From T on it is the
+    end point, every derivative 0. N = max(order, 2), as for
+    :class:`~adaptive_rbf_control.references.SmoothStepReference`: every derivative up to the
+    law's order is continuous.
+
+    Parameters
+    ----------
+    n_outputs : int
+        m, the outputs moved.
+    order : int
+        The law's order: the derivatives it takes, y^(0..order).
+    duration_ns : int
+        T (> 0).
+
+    Attributes
+    ----------
+    order : int
+        N.
+    start_ns : int or None
+        The instant of the start (None: not started).
+
+    """
+
+    def __init__(self, n_outputs: int, order: int, duration_ns: int) -> None:
+        self.order = n = max(order, 2)
+        self.duration_ns = int(duration_ns)
+        self.start_ns: Optional[int] = None
+        self._end = [0.0] * n_outputs
+        # In tau = s / T: the derivatives 0..N at tau = 1 of the coefficients N + 1..2N + 1,
+        # inverted (the first N + 1 coefficients are the start's).
+        self._free = np.linalg.inv(np.array([[float(math.perm(j, k)) for j in range(
+            n + 1, 2 * n + 2)] for k in range(n + 1)]))
+        # _terms[i][k][p]: the coefficient of s^p in y_i^(k), c_{k+p} (k+p)! / p!.
+        self._terms = [[[0.0] * (2 * n + 2 - k) for k in range(n + 1)]
+                       for _ in range(n_outputs)]
+
+    def start(self, t_ns: int, start: Sequence[Sequence[float]],
+              end: Sequence[float]) -> None:
+        """Start at the instant ``t_ns`` from each output's y^(0..N) to its ``end``."""
+        n = self.order
+        span = self.duration_ns / timebase.NS_PER_S
+        for terms, derivatives, target in zip(self._terms, start, end):
+            # Coefficients of tau^j: the start's y^(j) T^j / j!, then those meeting the end.
+            scaled = [derivatives[j] * span ** j / math.factorial(j) for j in range(n + 1)]
+            missing = [(float(target) if k == 0 else 0.0)
+                       - sum(c * math.perm(j, k) for j, c in enumerate(scaled))
+                       for k in range(n + 1)]
+            scaled += (self._free @ missing).tolist()
+            coefficients = [c / span ** j for j, c in enumerate(scaled)]
+            for k, row in enumerate(terms):
+                for p in range(len(row)):
+                    row[p] = coefficients[k + p] * math.perm(k + p, k)
+        self._end[:] = map(float, end)
+        self.start_ns = t_ns
+
+    def value(self, output: int, k: int, t_ns: int) -> float:
+        """Return y^(k) (k <= N) of ``output`` at the instant ``t_ns``."""
+        elapsed_ns = max(t_ns - self.start_ns, 0)
+        if elapsed_ns >= self.duration_ns:
+            return self._end[output] if k == 0 else 0.0
+        s = elapsed_ns / timebase.NS_PER_S
+        total = 0.0
+        for coefficient in reversed(self._terms[output][k]):
+            total = total * s + coefficient
+        return total
+
+    def write(self, out: np.ndarray, t_ns: int, add: bool = False) -> None:
+        """Write (or ``add``) y^(0..columns - 1) of every output at ``t_ns`` into ``out``."""
+        elapsed_ns = max(t_ns - self.start_ns, 0)
+        columns = min(out.shape[1], self.order + 1)
+        if elapsed_ns >= self.duration_ns:
+            for i, end in enumerate(self._end):
+                out[i, 0] = out[i, 0] + end if add else end
+                if not add:
+                    for k in range(1, columns):
+                        out[i, k] = 0.0
+            return
+        s = elapsed_ns / timebase.NS_PER_S
+        for i, terms in enumerate(self._terms):
+            for k in range(columns):
+                total = 0.0
+                for coefficient in reversed(terms[k]):
+                    total = total * s + coefficient
+                out[i, k] = out[i, k] + total if add else total
+
+
+class SetPointHold:
+    """
+    What the loop follows when the reference stops coming and the state is valid.
+
+    `arm` (at the trip) takes the reference's last point; the first `reference` after it starts
+    a :class:`SetPointBlend` from where the plant is to that point, which is a set point from
+    the blend's end. The plant gives y^(0..n-1), its controller coordinates; y^(k) for k >= n
+    (not measured) is the lost reference's, moved to that instant (`TaylorShift`), or 0 after
+    a state outage. A new reference (`resume`) is joined by a second blend, added to it
+    (`rejoin`), taking the difference between the held y_d and it to zero.
+
+    Parameters
+    ----------
+    n_outputs : int
+        m, the plant's outputs.
+    relative_degree : int
+        n: the plant's controller coordinates are y^(0..n-1) of each output, by derivative.
+    order : int
+        The law's order: it takes y_d^(0..order).
+    duration_ns : int
+        The blends' duration, ``hold_blend_s``.
+    shift : TaylorShift
+        Moves the lost reference to the blend's start.
+
+    Attributes
+    ----------
+    armed : bool
+        The reference is lost: `reference` gives what the loop follows.
+    rejoining : bool
+        A blend onto a new reference is due or under way (`rejoin`).
+    point : numpy.ndarray
+        The point held, y_d of each output.
+
+    """
+
+    def __init__(self, n_outputs: int, relative_degree: int, order: int, duration_ns: int,
+                 shift: TaylorShift) -> None:
+        self._n_outputs = n_outputs
+        self._degree = relative_degree
+        self._shift = shift
+        self.armed = False
+        self.rejoining = False
+        self.point = np.zeros(n_outputs)
+        self._blend = SetPointBlend(n_outputs, order, duration_ns)
+        self._rejoin = SetPointBlend(n_outputs, order, duration_ns)
+        self._rejoin_due = False
+        self._array = np.zeros((n_outputs, order + 1))
+        self._lost: Optional[Fields] = None  # the point followed when the reference was lost
+        self._lost_ns = -1
+
+    def arm(self, positions: Sequence[float], lost: Optional[Fields], lost_ns: int) -> None:
+        """Hold ``positions``; ``lost`` is the point followed until now, of instant ``lost_ns``."""
+        self.point[:] = positions
+        self._lost, self._lost_ns = lost, lost_ns
+        self._blend.start_ns = None
+        self.armed = True
+        self.rejoining = self._rejoin_due = False
+
+    def restart(self) -> None:
+        """
+        Start the blend again at the next `reference`: the state was lost, the plant moved.
+
+        A blend onto a new reference not started yet is dropped: the reference is followed
+        at once, as after any state outage.
+        """
+        self._blend.start_ns = None
+        self._lost = None
+        if self._rejoin_due:
+            self.rejoining = self._rejoin_due = False
+
+    def reference(self, t_ns: int, coordinates: Callable[[], np.ndarray]) -> np.ndarray:
+        """
+        Return y_d^(0..order) at ``t_ns``; the first call after `arm` starts the blend there.
+
+        ``coordinates`` returns the plant's controller coordinates now (called at the start
+        only). The array is this object's, overwritten by the next call.
+        """
+        if self._blend.start_ns is None:
+            self._start(t_ns, coordinates())
+        self._blend.write(self._array, t_ns)
+        return self._array
+
+    def _start(self, t_ns: int, coordinates: np.ndarray) -> None:
+        m, degree, derivatives = self._n_outputs, self._degree, self._blend.order + 1
+        lost = None
+        if self._lost is not None and degree < derivatives:
+            lost = self._shift.array(self._lost, t_ns - self._lost_ns)
+        start = [[0.0] * derivatives for _ in range(m)]
+        for i, values in enumerate(start):
+            for k in range(derivatives):
+                if k < degree:
+                    values[k] = float(coordinates[k * m + i])
+                elif lost is not None and k < lost.shape[1]:
+                    values[k] = float(lost[i, k])
+        self._blend.start(t_ns, start, self.point)
+
+    def resume(self) -> None:
+        """Take a valid reference again: `rejoin` blends onto it from the held y_d, if any."""
+        self.armed = False
+        self.rejoining = self._rejoin_due = self._blend.start_ns is not None
+
+    def rejoin(self, reference: np.ndarray, t_ns: int) -> np.ndarray:
+        """
+        Add to ``reference`` (y_d^(0..) at ``t_ns``, changed in place) the blend onto it.
+
+        The first call after `resume` starts the blend with the held y_d less ``reference``.
+        """
+        blend = self._rejoin
+        if self._rejoin_due:
+            self._rejoin_due = False
+            columns = reference.shape[1]
+            held = self._blend
+            blend.start(t_ns, [[held.value(i, k, t_ns)
+                                - (float(reference[i, k]) if k < columns else 0.0)
+                                for k in range(blend.order + 1)]
+                               for i in range(self._n_outputs)], [0.0] * self._n_outputs)
+        if t_ns - blend.start_ns >= blend.duration_ns:
+            self.rejoining = False
+        else:
+            blend.write(reference, t_ns, add=True)
+        return reference
 
 
 class TickClock:
@@ -372,11 +596,16 @@ class ControllerLoop:
                                hold=values['safe_effort'] == 'hold')
         self.swap = GainSwap()
         self.watch_inputs = InputWatch(round(values['state_timeout_s'] * timebase.NS_PER_S))
-        self.references = ReferenceHold(TaylorShift(plant.n_outputs), by_instant=sim_time)
+        shift = TaylorShift(plant.n_outputs)
+        self.references = ReferenceHold(shift, by_instant=sim_time)
         self._state_check = guards.JointStateCheck(plant.joint_names)
         # Reference columns the law needs: y_d^(0..order) (the PID uses y_d and y_d').
-        self._reference_check = guards.TrajectoryCheck(
-            plant.output_names, getattr(self.controller, 'order', 1) + 1, MAX_REFERENCE_POINTS)
+        order = getattr(self.controller, 'order', 1)
+        self._reference_check = guards.TrajectoryCheck(plant.output_names, order + 1,
+                                                       MAX_REFERENCE_POINTS)
+        self._holds = not sim_time and values['reference_loss'] == 'hold'
+        self.hold = SetPointHold(plant.n_outputs, plant.relative_degree, order,
+                                 round(values['hold_blend_s'] * timebase.NS_PER_S), shift)
         tolerance_ns = round(values['stamp_tolerance_s'] * timebase.NS_PER_S)
         self._stamps = {'state': guards.StampCheck(tolerance_ns),
                         'reference': guards.StampCheck(
@@ -429,7 +658,7 @@ class ControllerLoop:
         if stamp_ns == self.computed_ns:
             # The simulator is still waiting for this stamp's effort: send it again.
             self._outputs.publish_effort()
-        elif self.sim_time or self.references.point is not None:
+        elif self.sim_time or self.references.point is not None or self.hold.armed:
             self._compute_on_state(now_ns)
 
     def on_reference(self, msg: cdr.TrajectorySample, clock_ns: int, now_ns: int) -> None:
@@ -462,7 +691,7 @@ class ControllerLoop:
             if reference is None:
                 return
         else:
-            reference = self.references.moved_to(t_ns)
+            reference = self._reference_at(t_ns)
         dt = self.clock.tick(t_ns)
         self._compute(timebase.seconds(t_ns), dt, reference, started_ns, started_cpu_ns,
                       now_ns)
@@ -478,16 +707,32 @@ class ControllerLoop:
         if self.watch(now_ns):
             return
         references = self.references
-        if self.state is None or references.point is None:
+        if self.state is None or (references.point is None and not self.hold.armed):
             return
         if self._first_tick_ns is None:
             self._first_tick_ns = tick_ns
         dt = self.clock.tick(tick_ns)
         reference = references.held.get(self.state_ns)
         if reference is None:
-            reference = references.moved_to(self.state_ns)
+            reference = self._reference_at(self.state_ns)
         self._compute(timebase.seconds(tick_ns - self._first_tick_ns), dt, reference,
                       started_ns, started_cpu_ns, now_ns)
+
+    def _reference_at(self, t_ns: int) -> np.ndarray:
+        """Return y_d^(0..order) at the instant ``t_ns``: held, or the latest point moved."""
+        hold = self.hold
+        if hold.armed:
+            return hold.reference(t_ns, self._plant_coordinates)
+        reference = self.references.moved_to(t_ns)
+        if hold.rejoining:
+            hold.rejoin(reference, t_ns)
+        return reference
+
+    def _plant_coordinates(self) -> np.ndarray:
+        """Return the latest state's controller coordinates: y^(0..n-1) of every output."""
+        state = self.state
+        return self.plant.controller_state(self.plant.from_joint_state(state.position,
+                                                                       state.velocity))
 
     def _compute(self, t: float, dt: float, reference: np.ndarray, started_ns: int,
                  started_cpu_ns: int, now_ns: int) -> None:
@@ -543,27 +788,60 @@ class ControllerLoop:
     def _fed(self, topic: str, now_ns: int) -> None:
         """Feed the input's watchdog; say so when that ends an episode."""
         episode_ns = self.watch_inputs.watchdogs[topic].feed(now_ns)
-        if episode_ns is not None:
-            self._outputs.log('info', 'valid %s again after %.3f s without: control resumes' % (
-                topic, episode_ns / timebase.NS_PER_S))
-            self._outputs.report()
+        if episode_ns is None:
+            return
+        action = 'control resumes'
+        if topic == 'reference' and self.hold.armed:
+            self.hold.resume()
+            action = 'following it again, blended from the held point over %g s' % (
+                self.values['hold_blend_s'])
+        self._outputs.log('info', 'valid %s again after %.3f s without: %s' % (
+            topic, episode_ns / timebase.NS_PER_S, action))
+        self._outputs.report()
 
     def watch(self, now_ns: int) -> bool:
-        """Check the watchdogs; return whether an input is stale (wall time: safe effort out)."""
+        """
+        Check the watchdogs; return whether the tick must not compute.
+
+        It must not with an input stale, unless it is the reference and the loop holds it
+        (`SetPointHold`); in wall time the safe effort is out then.
+        """
         tripped = self.watch_inputs.check(now_ns)
-        stale = bool(self.watch_inputs.stale())
-        if stale and not self.sim_time and self.clock.ticks:
+        watchdogs = self.watch_inputs.watchdogs
+        if watchdogs['state'].tripped:
+            held = False
+        elif watchdogs['reference'].tripped:
+            held = self._holding()
+        else:
+            return False
+        if not held and not self.sim_time and self.clock.ticks:
             self.publish_safe()
         for topic in tripped:  # after the safe effort is out: reporting takes longer
             self._trip(topic)
-        return stale
+        return not held
+
+    def _holding(self) -> bool:
+        """Tell whether a stale reference is held: in wall time, once the loop has ticked."""
+        return self._holds and self.clock.ticks > 0 and (
+            self.hold.armed or self.references.point is not None)
 
     def _trip(self, topic: str) -> None:
         """Start a stale episode of ``topic``: forget what belonged to the old time base."""
+        holds = topic == 'reference' and self._holding()
+        if holds:
+            self.hold.arm(self.references.last_point[0], self.references.point,
+                          self.references.point_ns)
         if self.sim_time:
             action = 'waiting (simulated time: nothing is integrated without an effort)'
         elif not self.clock.ticks:
             action = 'waiting (no effort computed yet, so none to replace)'
+        elif holds and self.watch_inputs.watchdogs['state'].tripped:
+            action = 'holding its last point, y_d = %s, once a valid state comes,' % (
+                self._held_point())
+        elif holds:
+            action = ('holding its last point, y_d = %s, reached from where the plant is over '
+                      '%g s, adaptation running,' % (self._held_point(),
+                                                     self.values['hold_blend_s']))
         else:
             action = 'publishing the safe effort (%s) and freezing adaptation' % (
                 self.values['safe_effort'])
@@ -572,10 +850,17 @@ class ControllerLoop:
         self._stamps[topic].restart()
         if topic == 'reference':
             self.references.clear()
-        # The next tick's dt is the nominal period, not the outage's length. The step computed
-        # is kept: one the simulator sends again after the stall is answered with its effort.
-        self.clock.restart()
+        else:
+            self.hold.restart()
+        if not holds:
+            # The next tick's dt is the nominal period, not the outage's length. The step
+            # computed is kept: one the simulator sends again after the stall is answered
+            # with its effort.
+            self.clock.restart()
         self._outputs.report()
+
+    def _held_point(self) -> str:
+        return '[%s]' % ', '.join('%g' % value for value in self.hold.point)
 
     def publish_safe(self) -> None:
         """Publish the safe effort, stamped with the last valid state's stamp."""
@@ -642,6 +927,10 @@ class ControllerLoop:
             if self.sim_time:
                 level, message = WARN, 'no valid %s for %.3f s: waiting' % (
                     ' or '.join(stale), silence)
+            elif stale == ['reference'] and self.hold.armed:
+                level, message = WARN, (
+                    'no valid reference for %.3f s: holding its last point, y_d = %s, '
+                    'adaptation running' % (silence, self._held_point()))
             else:
                 level, message = ERROR, (
                     'no valid %s for %.3f s: safe effort (%s), adaptation frozen' % (

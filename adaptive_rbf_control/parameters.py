@@ -17,7 +17,7 @@ from typing import Any, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
 from adaptive_rbf_control.choices import (
     ADAPTIVE_LAWS, ANTI_WINDUP, DISTURBANCE_KINDS, LAWS, PROJECTIONS, REFERENCE_KINDS,
-    ROBUST_MODIFICATIONS, SAFE_EFFORTS, SLIDING_SWITCHES, TRIGGERS)
+    REFERENCE_LOSSES, ROBUST_MODIFICATIONS, SAFE_EFFORTS, SLIDING_SWITCHES, TRIGGERS)
 from adaptive_rbf_control.timebase import NS_PER_S, period_ns
 
 Value = Union[bool, int, float, str, Sequence[float], Sequence[int], Sequence[str]]
@@ -271,13 +271,23 @@ CONTROLLER = (
     _p('g_hat_initial', 2.0, "initial estimate g_hat of g, scaled into the g network's "
        'weights at start; must exceed g_l (theorem2)', read_only=True, **POSITIVE,
        **_THEOREM2),
-    _p('state_timeout_s', WATCHDOG_TIMEOUT_S, 'watchdog: with no valid state (or reference) '
-       'for this long (wall time, s; at least 2 periods) the controller publishes safe_effort '
-       'and freezes adaptation until one comes (with use_sim_time it only reports the stall)',
+    _p('state_timeout_s', WATCHDOG_TIMEOUT_S, 'watchdog: with no valid state for this long '
+       '(wall time, s; at least 2 periods) the controller publishes safe_effort and freezes '
+       'adaptation until one comes; with no valid reference for this long it does what '
+       'reference_loss says (with use_sim_time it only reports the stall)',
        read_only=True, **POSITIVE, high=60.0, relation=AtLeastPeriods('rate_hz')),
     _p('safe_effort', 'zero', 'effort published when none can be computed (stale or refused '
        'input, shutdown): zero (0 clipped into the effort limits) or hold (the last effort '
        'computed)', read_only=True, choices=SAFE_EFFORTS),
+    _p('reference_loss', 'hold', 'wall time, state valid, no valid reference for '
+       'state_timeout_s: hold (follow its last point as a set point, reached from where the '
+       'plant is by a smooth blend over hold_blend_s, adaptation running, WARN) or '
+       'safe_effort (publish safe_effort and freeze adaptation, ERROR); with use_sim_time the '
+       'loop waits', read_only=True, choices=REFERENCE_LOSSES),
+    _p('hold_blend_s', 0.5, 'reference_loss hold: duration of the blends (s; at least 2 '
+       'periods; minimum-jerk for n = 2): from the plant to the held point, and from the held '
+       'point onto a new reference', read_only=True, **POSITIVE, high=60.0,
+       relation=AtLeastPeriods('rate_hz')),
     _p('stamp_tolerance_s', 0.1, 'a state or reference stamped further than this ahead of '
        "the controller's clock is refused (s); the clocks of two hosts must agree within it, "
        "and in lockstep it must cover the simulator's /clock period plus the reference's "

@@ -56,7 +56,7 @@ def test_each_laws_controller_lists_its_own_parameters_only(node_processes, rclp
         assert listed - RCLPY == own, (law, process.stderr())
         if law == 'theorem2':
             assert not listed & BASELINES
-            assert len(listed - RCLPY) == 28 < len(parameters.CONTROLLER)
+            assert len(listed - RCLPY) == 30 < len(parameters.CONTROLLER)
     for process in processes.values():
         assert process.stop() == 0, process.stderr()
 

@@ -1,11 +1,13 @@
-"""The controller's loop core without ROS: references, ticks, watchdog, gains, diagnostics."""
+"""The controller's loop core without ROS: references and holds, ticks, watchdog, gains."""
 
 import math
+from pathlib import Path
 
-from adaptive_rbf_control import cdr, parameters
+from adaptive_rbf_control import cdr, factory, parameters
+from adaptive_rbf_control.config import load_scenario
 from adaptive_rbf_control.loop import (ControllerLoop, EFFORT_INTERNAL, ERROR, GainSwap,
                                        LOOP_INTERNALS, OK, ReferenceHold, SafeEffort,
-                                       TaylorShift, TickClock, WARN)
+                                       SetPointBlend, TaylorShift, TickClock, WARN)
 from adaptive_rbf_control.timebase import NS_PER_S
 import numpy as np
 import pytest
@@ -316,6 +318,7 @@ def test_no_safe_effort_before_the_first_tick_nor_in_simulated_time():
     loop.on_state(state(0), 0, 0)  # a state, but no reference: no tick yet
     loop.watch(TIMEOUT_NS + 1)
     assert out.efforts == [] and 'no effort computed yet' in out.logs[0][1]
+    assert not loop.hold.armed
     loop, out = make_loop(sim_time=True, trigger='state')
     loop.on_state(state(0), 0, 0)
     loop.on_reference(reference(0), 0, 0)
@@ -438,3 +441,303 @@ def test_diagnostics_entries_and_the_rate_window():
     assert all(isinstance(value, str) for value in entries.values())
     status = loop.diagnostics(NS_PER_S, 10 * PERIOD_NS)
     assert status.level == OK and dict(status.entries)['rate_hz'] == '0.0'
+
+
+# ---------------------------------------------------------------------- a lost reference
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+STEP_NS = 1_200_000  # the ticks a fifth late: a restarted tick clock would say 1 ms
+BLEND_NS = 500_000_000  # hold_blend_s 0.5, the default
+#: A scenario per plant and order of law: Example 1 (n = 2, Theorem 2, and the PID: order 1),
+#: the two-link arm (two outputs, Theorem 3), the MEMS (n = 3, Theorem 1).
+HOLD_SCENARIOS = ('example1_f_g_unknown', 'example1_pid', 'two_link', 'mems_adaptive')
+
+
+class Tape(Spy):
+    """A controller standing in for the law that keeps each step's state instant and input."""
+
+    def __init__(self, loop):
+        super().__init__(loop.controller)
+        self._loop = loop
+        self.steps = []  # (state instant, held, dt, controller state, reference)
+
+    def step(self, t, dt, state, reference):
+        self.steps.append((self._loop.state_ns, self._loop.hold.armed, dt, np.array(state),
+                           np.array(reference)))
+        return self._controller.step(t, dt, state, reference)
+
+    def held(self):
+        return [step for step in self.steps if step[1]]
+
+
+def scenario_loop(name, sim_time=False, **overrides):
+    """Return (loop, outputs, tape, plant, reference) of a scenario's controller."""
+    scenario = load_scenario(CONFIG / ('%s.yaml' % name))
+    outputs = Outputs()
+    loop = ControllerLoop(dict(scenario.controller, **overrides), sim_time, outputs, now_ns=0)
+    outputs.loop = loop
+    tape = loop.controller = Tape(loop)
+    return loop, outputs, tape, loop.plant, factory.make_reference(scenario.reference,
+                                                                   loop.plant)
+
+
+def moving(plant, t_ns):
+    """Return a physical state near the plant's default, in motion: y' is not 0."""
+    t = t_ns / NS_PER_S
+    state = plant.default_initial_state
+    if plant.name == 'mems':  # the gap only: the charge stays, and with it S > 0
+        state[1] += 0.01 * math.sin(3.0 * t)
+        state[2] = 0.03 * math.cos(3.0 * t)
+        return state
+    m = plant.n_outputs
+    for i in range(m):
+        state[i] = 0.3 + 0.2 * i + 0.2 * math.sin(3.0 * t + i)
+        state[m + i] = 0.6 * math.cos(3.0 * t + i)
+    return state
+
+
+def joint_state(plant, state, t_ns):
+    position, velocity = plant.to_joint_state(state, np.zeros(plant.n_inputs))
+    sec, nanosec = divmod(t_ns, NS_PER_S)
+    return cdr.JointStateSample(sec, nanosec, plant.joint_names, tuple(position),
+                                tuple(velocity), ())
+
+
+def fields(sample):
+    """Return the point of a reference sample (m, order + 1): its message fields."""
+    return tuple(tuple(sample[:, k]) if k < sample.shape[1] else () for k in range(4))
+
+
+def trajectory(plant, sample, t_ns):
+    """Return a reference message of one point: ``sample`` (m, order + 1) at ``t_ns``."""
+    sec, nanosec = divmod(t_ns, NS_PER_S)
+    return cdr.TrajectorySample(sec, nanosec, plant.output_names, (fields(sample),), (0,))
+
+
+def drive(loop, start_ns, stop_ns, reference=None, state=True, t0_ns=0):
+    """
+    Run the loop every STEP_NS from ``start_ns`` to before ``stop_ns``; return the next time.
+
+    The plant moves (`moving`); ``reference`` (a references.Reference, its time from
+    ``t0_ns``) is sent every step if given; ``state`` False sends no state.
+    """
+    plant = loop.plant
+    t_ns = start_ns
+    while t_ns < stop_ns:
+        if loop.trigger == 'state':
+            loop.watch(t_ns)  # the node's steady timer
+        if state:
+            loop.on_state(joint_state(plant, moving(plant, t_ns), t_ns), t_ns, t_ns)
+        if reference is not None:
+            sample = reference.sample((t_ns - t0_ns) / NS_PER_S).copy()
+            loop.on_reference(trajectory(plant, sample, t_ns), t_ns, t_ns)
+        if loop.trigger == 'timer':
+            loop.on_timer(t_ns, t_ns)
+        t_ns += STEP_NS
+    return t_ns
+
+
+def outputs_of(plant, t_ns):
+    """Return y^(0..n-1) of the moving plant at ``t_ns``, as (m, n)."""
+    coordinates = plant.controller_state(moving(plant, t_ns))
+    return coordinates.reshape(plant.relative_degree, plant.n_outputs).T
+
+
+@pytest.mark.parametrize('order', [1, 2, 3])
+@pytest.mark.parametrize('start', [(0.0, 0.0, 0.0, 0.0), (0.3, -2.0, 5.0, 60.0),
+                                   (-1.0, 6.0, -40.0, -250.0)])
+@pytest.mark.parametrize('end', [0.0, 0.8])
+def test_a_set_point_blend_starts_where_told_and_comes_to_rest(order, start, end):
+    blend = SetPointBlend(1, order, BLEND_NS)
+    n = blend.order
+    assert n == max(order, 2)  # N = 2: the minimum-jerk quintic
+    blend.start(7, [start[:n + 1]], [end])
+    assert [blend.value(0, k, 7) for k in range(n + 1)] == pytest.approx(start[:n + 1],
+                                                                         abs=1e-9)
+    # At T: the end point, derivatives 1..N zero, then exactly so from T on.
+    before_end = [blend.value(0, k, 7 + BLEND_NS - 1) for k in range(n + 1)]
+    np.testing.assert_allclose(before_end, [end] + [0.0] * n, atol=1e-3)
+    for t_ns in (7 + BLEND_NS, 7 + 3 * BLEND_NS):
+        assert [blend.value(0, k, t_ns) for k in range(n + 1)] == [end] + [0.0] * n
+    # Each derivative is the slope of the one below it (central differences, 1 us apart).
+    h_ns = 1000
+    for t_ns in np.linspace(7 + h_ns, 7 + BLEND_NS - 2 * h_ns, 23).astype(int):
+        for k in range(n):
+            slope = (blend.value(0, k, t_ns + h_ns) - blend.value(0, k, t_ns - h_ns)) / (
+                2 * h_ns / NS_PER_S)
+            assert slope == pytest.approx(blend.value(0, k + 1, t_ns), rel=1e-5, abs=1e-3)
+    out = np.full((1, n + 2), np.nan)  # a column beyond N: left as it is
+    blend.write(out, 7 + BLEND_NS // 3)
+    values = [blend.value(0, k, 7 + BLEND_NS // 3) for k in range(n + 1)]
+    assert out[0, :n + 1].tolist() == values and math.isnan(out[0, -1])
+    blend.write(out, 7 + BLEND_NS // 3, add=True)
+    assert out[0, :n + 1].tolist() == [2 * value for value in values]
+
+
+@pytest.mark.parametrize('trigger', ['timer', 'state'])
+@pytest.mark.parametrize('name', HOLD_SCENARIOS)
+def test_a_lost_reference_is_held_from_where_the_plant_is(name, trigger):
+    """Its last point, reached by a blend from the plant's y, y' (no step), the law running."""
+    loop, out, tape, plant, reference = scenario_loop(name, trigger=trigger)
+    lost_ns = drive(loop, 0, 30 * STEP_NS, reference) - STEP_NS  # the last reference
+    last = reference.sample(lost_ns / NS_PER_S).copy()
+    computed = len(out.internals)
+    end_ns = drive(loop, lost_ns + STEP_NS, lost_ns + BLEND_NS + 200 * STEP_NS)
+    held = tape.held()
+    # Every step computed and published, none of them the safe effort or a waiting one.
+    assert len(out.internals) - computed == len(out.efforts) - computed == len(
+        tape.steps) - computed
+    assert len(held) >= (BLEND_NS + 170 * STEP_NS) // STEP_NS
+    assert held[0][0] - lost_ns <= TIMEOUT_NS + 2 * STEP_NS
+    assert all(dt == STEP_NS / NS_PER_S for _, _, dt, _, _ in tape.steps[1:])
+    assert any(effort != (0.0,) * plant.n_inputs for effort in
+               (message.effort for message in out.efforts[computed:]))
+    # The switch: y_d^(0..n-1) are the plant's at that instant, y_d^(n..order) the lost
+    # reference's (Taylor-moved, and constant: there is none above), so the law's go on.
+    first_ns, _, _, _, first = held[0]
+    n = plant.relative_degree
+    columns = loop.controller.order + 1
+    assert first.shape == (plant.n_outputs, columns)
+    np.testing.assert_allclose(first[:, :min(n, columns)],
+                               outputs_of(plant, first_ns)[:, :columns], rtol=0, atol=1e-12)
+    if columns > n:
+        np.testing.assert_allclose(first[:, n:], last[:, n:columns], rtol=0, atol=1e-9)
+    # The blend: each derivative the slope of the one below it, tick to tick.
+    h = STEP_NS / NS_PER_S
+    for (_, _, _, _, before), (t_ns, _, _, _, now), (_, _, _, _, after) in zip(
+            held, held[1:], held[2:]):
+        if t_ns - first_ns < BLEND_NS - 2 * STEP_NS:
+            slopes = (after[:, :-1] - before[:, :-1]) / (2 * h)
+            np.testing.assert_allclose(slopes, now[:, 1:], rtol=1e-2, atol=1e-2)
+    # Then the point: y_d of the last point, every derivative zero, exactly.
+    settled = [step[4] for step in held if step[0] - first_ns >= BLEND_NS]
+    assert settled
+    for array in settled:
+        assert array[:, 0].tolist() == last[:, 0].tolist()
+        assert not array[:, 1:].any()
+    status = loop.diagnostics(end_ns, end_ns)
+    assert status.level == WARN
+    assert status.message.startswith('no valid reference for ')
+    assert status.message.endswith(': holding its last point, y_d = [%s], adaptation running' % (
+        ', '.join('%g' % value for value in last[:, 0])))
+    assert [severity for severity, _ in out.logs] == ['warning']
+    assert out.logs[0][1].startswith('no valid reference for 0.02 s: holding its last point')
+    assert out.reports == 1
+
+
+@pytest.mark.parametrize('trigger', ['timer', 'state'])
+def test_reference_loss_safe_effort_keeps_the_old_behaviour(trigger):
+    loop, out, tape, plant, reference = scenario_loop(
+        'example1_f_g_unknown', trigger=trigger, reference_loss='safe_effort')
+    lost_ns = drive(loop, 0, 30 * STEP_NS, reference) - STEP_NS
+    computed = len(tape.steps)
+    end_ns = drive(loop, lost_ns + STEP_NS, lost_ns + 100 * STEP_NS)
+    assert TIMEOUT_NS // STEP_NS - 1 <= len(tape.steps) - computed <= TIMEOUT_NS // STEP_NS + 1
+    assert not tape.held() and not loop.hold.armed
+    assert out.efforts[-1].effort == (0.0,) and len(out.internals) == len(tape.steps)
+    assert out.logs == [('warning', 'no valid reference for 0.02 s: publishing the safe effort '
+                         '(zero) and freezing adaptation until one comes')]
+    status = loop.diagnostics(end_ns, end_ns)
+    assert status.level == ERROR
+    assert status.message.endswith('safe effort (zero), adaptation frozen')
+    # A new reference is followed at once, the tick clock restarted.
+    drive(loop, end_ns, end_ns + 5 * STEP_NS, reference, t0_ns=end_ns)
+    assert out.logs[-1][1].endswith('control resumes')
+    assert tape.steps[-5][2] == PERIOD_NS / NS_PER_S
+
+
+@pytest.mark.parametrize('trigger', ['timer', 'state'])
+@pytest.mark.parametrize('name', ['example1_f_g_unknown', 'two_link'])
+def test_a_lost_state_brings_the_safe_effort_while_the_reference_is_held(name, trigger):
+    loop, out, tape, plant, reference = scenario_loop(name, trigger=trigger)
+    lost_ns = drive(loop, 0, 30 * STEP_NS, reference) - STEP_NS
+    stop_ns = drive(loop, lost_ns + STEP_NS, lost_ns + 100 * STEP_NS)  # held
+    computed = len(tape.steps)
+    end_ns = drive(loop, stop_ns, stop_ns + 60 * STEP_NS, state=False)
+    assert len(tape.steps) - computed <= TIMEOUT_NS // STEP_NS + 1
+    assert out.efforts[-1].effort == (0.0,) * plant.n_inputs
+    assert len(out.internals) == len(tape.steps)  # nothing computed: adaptation frozen
+    assert out.logs[-1][1].startswith('no valid state for 0.02 s: publishing the safe effort')
+    status = loop.diagnostics(end_ns, end_ns)
+    assert status.level == ERROR
+    assert status.message.startswith('no valid state or reference for ')
+    # The state again: the blend starts anew from where the plant is now (y_d'' from 0), the
+    # first tick with the nominal dt.
+    drive(loop, end_ns, end_ns + 3 * STEP_NS)
+    t_ns, held, dt, _, first = tape.steps[-3]
+    assert held and t_ns == end_ns and dt == PERIOD_NS / NS_PER_S
+    np.testing.assert_allclose(first[:, :2], outputs_of(plant, end_ns), rtol=0, atol=1e-12)
+    assert not first[:, 2:].any()
+    assert loop.diagnostics(end_ns, end_ns).level == WARN
+
+
+@pytest.mark.parametrize('trigger', ['timer', 'state'])
+@pytest.mark.parametrize('name', HOLD_SCENARIOS)
+def test_a_new_reference_is_followed_again_blended_from_the_held_point(name, trigger):
+    loop, out, tape, plant, reference = scenario_loop(name, trigger=trigger)
+    lost_ns = drive(loop, 0, 30 * STEP_NS, reference) - STEP_NS
+    held = reference.sample(lost_ns / NS_PER_S)[:, 0].copy()
+    back_ns = drive(loop, lost_ns + STEP_NS, lost_ns + 2 * BLEND_NS)
+    # A restarted reference node: its own time from 0, stamped before the last reference
+    # (its host's clock behind): let in, as the trip forgot the last stamp.
+    t0_ns = back_ns - 40 * STEP_NS
+    restarted = factory.make_reference(dict(
+        load_scenario(CONFIG / ('%s.yaml' % name)).reference, kind='sine', amplitude=[0.1],
+        frequency_hz=[1.0], phase=[1.0], offset=[0.2]), plant)
+    resumed = len(tape.steps)
+    end_ns = drive(loop, back_ns, back_ns + BLEND_NS + 50 * STEP_NS, restarted, t0_ns=t0_ns)
+    assert loop.rejected_messages == {'state': 0, 'reference': 0}
+    assert out.logs[-1] == ('info', 'valid reference again after %.3f s without: following '
+                                    'it again, blended from the held point over 0.5 s' % (
+                                        (back_ns - lost_ns - TIMEOUT_NS) / NS_PER_S))
+    # (With trigger state the state of back_ns is computed before the reference comes.)
+    assert sum(step[1] for step in tape.steps[resumed:]) == (trigger == 'state')
+    steps = [step for step in tape.steps[resumed:] if not step[1]]
+    # No step at the resumption: the held point at rest, then the blend onto the reference.
+    start_ns, first = steps[0][0], steps[0][4]
+    assert first[:, 0] == pytest.approx(held, abs=1e-12)
+    assert not np.round(first[:, 1:], 9).any()
+    # The point the step had (trigger state: the one before its state's, moved to it).
+    shift_ns = STEP_NS if trigger == 'state' else 0
+    for t_ns, _, _, _, array in steps:
+        sample = TaylorShift(plant.n_outputs).array(fields(restarted.sample(
+            (t_ns - shift_ns - t0_ns) / NS_PER_S)), shift_ns)[:, :array.shape[1]]
+        if t_ns - start_ns >= BLEND_NS:
+            assert array.tolist() == sample.tolist()  # the reference itself
+        else:
+            assert not np.allclose(array, sample)
+    assert loop.diagnostics(end_ns, end_ns).level == OK
+
+
+def test_a_state_lost_as_the_reference_comes_back_leaves_no_blend():
+    """The reference back, then the state lost before a tick: after it, no blend to start."""
+    loop, out, tape, plant, reference = scenario_loop('example1_f_g_unknown')
+    lost_ns = drive(loop, 0, 30 * STEP_NS, reference) - STEP_NS
+    quiet_ns = drive(loop, lost_ns + STEP_NS, lost_ns + 100 * STEP_NS)  # held, then no state
+    back_ns = quiet_ns + TIMEOUT_NS + STEP_NS
+    loop.on_reference(trajectory(plant, reference.sample(0.0), back_ns), back_ns, back_ns)
+    loop.on_timer(back_ns, back_ns)  # the state's trip, before any tick on the new reference
+    assert out.logs[-1][1].startswith('no valid state for 0.02 s')
+    computed = len(tape.steps)
+    drive(loop, back_ns + STEP_NS, back_ns + 10 * STEP_NS, reference, t0_ns=back_ns)
+    assert len(tape.steps) - computed == 9
+    assert not any(held for _, held, _, _, _ in tape.steps[computed:])
+    for t_ns, _, _, _, array in tape.steps[computed:]:
+        expected = reference.sample((t_ns - back_ns) / NS_PER_S)
+        assert array.tolist() == expected.tolist()  # at once: no blend
+
+
+def test_lockstep_waits_for_a_lost_reference_and_holds_nothing():
+    loop, out, tape, plant, reference = scenario_loop('example1_f_g_unknown', sim_time=True,
+                                                      trigger='state')
+    for k in range(5):
+        t_ns = k * PERIOD_NS
+        loop.on_reference(trajectory(plant, reference.sample(t_ns / NS_PER_S), t_ns), t_ns, 0)
+        loop.on_state(joint_state(plant, moving(plant, t_ns), t_ns), t_ns, 0)
+    assert len(out.efforts) == 5
+    loop.on_state(joint_state(plant, moving(plant, 5 * PERIOD_NS), 5 * PERIOD_NS),
+                  5 * PERIOD_NS, 0)
+    loop.watch(TIMEOUT_NS + 1)
+    assert len(out.efforts) == 5 and not loop.hold.armed
+    assert 'no valid reference for 0.02 s: waiting (simulated time' in out.logs[-1][1]
+    status = loop.diagnostics(TIMEOUT_NS + 1, 0)
+    assert (status.level, status.message.endswith(': waiting')) == (WARN, True)

@@ -128,7 +128,8 @@ def test_gains_refuse_a_choice_naming_what_is_allowed(gains, field, allowed):
     ('robust_modification', choices.ROBUST_MODIFICATIONS),
     ('sliding_switch', choices.SLIDING_SWITCHES), ('projection', choices.PROJECTIONS),
     ('anti_windup', choices.ANTI_WINDUP), ('law', choices.LAWS),
-    ('safe_effort', choices.SAFE_EFFORTS), ('trigger', choices.TRIGGERS)])
+    ('safe_effort', choices.SAFE_EFFORTS), ('reference_loss', choices.REFERENCE_LOSSES),
+    ('trigger', choices.TRIGGERS)])
 def test_the_parameter_table_takes_its_choices_from_the_one_definition(field, allowed):
     spec = next(s for s in parameters.CONTROLLER if s.name == field)
     assert spec.choices is allowed

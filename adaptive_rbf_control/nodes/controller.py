@@ -106,9 +106,10 @@ class ControllerNode(Node):
             self.create_timer(timeout_ns / 2 / timebase.NS_PER_S, self._watch, clock=steady)
         # The first log call of a process is slow (rclpy's caller lookup fills inspect's
         # caches): made here, not when the watchdog trips.
-        self.get_logger().info('%s on %s, trigger %s at %g Hz; watchdog %g s, safe effort %s' % (
-            values['law'], self._loop.plant.name, values['trigger'], values['rate_hz'],
-            values['state_timeout_s'], values['safe_effort']))
+        self.get_logger().info(
+            '%s on %s, trigger %s at %g Hz; watchdog %g s, safe effort %s, reference loss %s' % (
+                values['law'], self._loop.plant.name, values['trigger'], values['rate_hz'],
+                values['state_timeout_s'], values['safe_effort'], values['reference_loss']))
 
     # ------------------------------------------------------------------ the loop's outputs
     def publish_effort(self) -> None:
