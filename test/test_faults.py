@@ -9,6 +9,7 @@ services, bad parameters files for every executable, SIGINT and SIGTERM, and a l
 network namespaces cut for a second.
 """
 
+import bisect
 import dataclasses
 import json
 import math
@@ -724,6 +725,147 @@ def test_simulator_killed_and_restarted_the_controller_recovers(
     print('simulator killed: the controller tripped after %.1f ms, the probe had the safe '
           'effort after %.1f ms; a new simulator: ticks after %.2f s, tracking after %.2f s'
           % (1e3 * tripped, 1e3 * (safe_at - killed), ticking, tracking))
+
+
+#: How long the reference stays dead (s): the user's report had 4 s.
+REFERENCE_OUTAGE_S = 2.5
+#: When in the period of y_d = sin(2 pi t) the reference is killed: 70 ms after it crosses 0
+#: upwards, y_d about 0.43, y_d' 5.7. From there (or 0.1 s later) the safe effort lets the
+#: open-loop unstable plant drift 7 to 14 away within REFERENCE_OUTAGE_S (offline RK4); near
+#: y_d = -1 it would stay (x = +-1 are equilibria of the unforced plant), as the old behaviour
+#: then would.
+KILL_PHASE_NS = 70_000_000
+#: The bound on |x - the held point| while the reference is dead. The blend from where the
+#: plant is (hold_blend_s 0.5) carries Example 1's plant at most 0.77 past the held point (the
+#: worst phase of y_d = sin 2 pi t at the loss, the 20 ms before the trip included: stopping
+#: y' = 2 pi takes 0.2 y' T), and the loop follows the blend within 0.05: 1.0 leaves a margin.
+HOLD_BOUND = 1.0
+#: Once the blend is over, |x - the held point| within the tracking band of `Probe.tracking`;
+#: so is |x - y_d| on the new reference.
+HELD_BAND = 0.05
+
+
+def _next_phase_ns(msg, phase_ns: int, after_ns: int) -> int:
+    """
+    Return the first instant after ``after_ns`` at ``phase_ns`` into a period of y_d = sin 2 pi t.
+
+    ``msg`` is a reference message: its stamp less the phase of (y_d, y_d' / 2 pi) is an
+    instant y_d crossed 0 upwards (the reference's own clock: probe lag does not enter).
+    """
+    point = msg.points[0]
+    crossed_ns = stamp_ns(msg) - round(math.atan2(
+        point.positions[0], point.velocities[0] / (2 * math.pi)) / (2 * math.pi) * 1e9)
+    periods = math.ceil((after_ns - crossed_ns - phase_ns) / 1e9)
+    return crossed_ns + phase_ns + 1_000_000_000 * periods
+
+
+def _errors_to(references: list, states: list) -> list:
+    """Return |x - y_d| of each state, y_d the newest of ``references`` moved to its stamp."""
+    stamps = [stamp_ns(m) for m in references]
+    errors = []
+    for state in states:
+        index = bisect.bisect_right(stamps, stamp_ns(state)) - 1
+        if index < 0 or stamp_ns(state) - stamps[index] > 50_000_000:
+            errors.append(math.inf)  # not in yet
+            continue
+        point, s = references[index].points[0], (stamp_ns(state) - stamps[index]) / 1e9
+        y_d = point.positions[0] + (point.velocities[0] + point.accelerations[0] * s / 2) * s
+        errors.append(abs(state.position[0] - y_d))
+    return errors
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_reference_killed_the_controller_holds_its_last_point(
+        node_processes, probe, record_property):
+    """
+    Wall time: SIGKILL the reference mid-run, start a new one REFERENCE_OUTAGE_S later.
+
+    The state stays valid, so the controller holds the reference's last point: it keeps
+    computing (ticks all along, not the safe effort), reports WARN with the point, and the
+    plant stays within HOLD_BOUND of it, within HELD_BAND once the blend is over. The new
+    reference is followed again, blended from the held point over hold_blend_s.
+    """
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from trajectory_msgs.msg import JointTrajectory
+    references = []
+    probe.node.create_subscription(JointTrajectory, 'reference', references.append,
+                                   QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    controller, _, reference = _wall_loop(node_processes, EXAMPLE1)
+    blend_ns = round(parameters.defaults(parameters.CONTROLLER)['hold_blend_s'] * 1e9)
+    probe.spin_until(probe.tracking, 'Example 1 to track (|e| < 0.05 for 200 ticks)')
+    tracking_ns = time.time_ns()
+    probe.spin_until(lambda: references and stamp_ns(references[-1]) > tracking_ns,
+                     'a reference of the trajectory under way')
+    kill_ns = _next_phase_ns(references[-1], KILL_PHASE_NS, time.time_ns() + 50_000_000)
+    probe.spin_until(lambda: time.time_ns() >= kill_ns, 'the phase to kill at', 2.0)
+    reference.popen.kill()
+    killed, killed_ns = time.monotonic(), time.time_ns()
+    probe.spin_until(lambda: 'no valid reference' in getattr(
+        probe.status('controller', killed), 'message', ''), 'the trip on /diagnostics', 5.0)
+    status = probe.status('controller', killed)
+    # The probe has the last reference too once it prints as the point the controller holds.
+    probe.spin_until(lambda: 'y_d = [%g]' % references[-1].points[-1].positions[0]
+                     in status.message, 'the held point in %r' % status.message, 5.0)
+    held = references[-1].points[-1].positions[0]
+    probe.spin_until(lambda: time.monotonic() - killed > REFERENCE_OUTAGE_S,
+                     'the outage', REFERENCE_OUTAGE_S + 1.0)  # the fault itself
+    restarted, restarted_ns = time.monotonic(), time.time_ns()
+    restarted_epoch = restarted_ns / 1e9
+    node_processes('reference_2', *REFERENCE, '--ros-args', '--params-file', str(EXAMPLE1))
+    # Every state and tick of the outage is in once some stamped after it are.
+    probe.spin_until(lambda: probe.stamped('state', restarted_ns)
+                     and probe.stamped('internals', restarted_ns), 'ticks after the outage')
+    during = [m for m in probe.stamped('state', killed_ns) if stamp_ns(m) < restarted_ns]
+    deviation = max(abs(m.position[0] - held) for m in during)
+    record_property('reference_outage_max_deviation', round(deviation, 4))
+    assert deviation < HOLD_BOUND, 'the plant left the held point %g by %g' % (held, deviation)
+    assert _level(status) == 'WARN' and 'holding its last point' in status.message, \
+        status.message
+    # Computing all along: ticks of the whole outage, the effort not the safe one.
+    internals = [m for m in probe.stamped('internals', killed_ns) if stamp_ns(m) < restarted_ns]
+    assert len(internals) > 0.3 * REFERENCE_OUTAGE_S * 1000, len(internals)
+    assert stamp_ns(internals[-1]) > restarted_ns - 100_000_000, 'the ticks stopped'
+    assert any(list(m.effort) != [0.0] for m in probe.stamped('effort', killed_ns + blend_ns))
+    # Over the last 0.5 s of the outage, long after the blend, at the held point. (A
+    # simulator stalled on the loaded machine pauses the plant while its stamps go on.)
+    settled = [abs(m.position[0] - held) for m in during
+               if stamp_ns(m) > restarted_ns - 500_000_000]
+    assert settled and max(settled) < HELD_BAND, max(settled)
+    # The new reference: the controller says it follows it; once the blend from the held point
+    # is over, the plant is on it (its samples moved to each state's stamp).
+    probe.spin_until(lambda: _count(controller.stderr(), 'valid reference again after',
+                                    restarted_epoch), 'the controller to resume')
+    resumed_ns = round(1e9 * _logged_at(controller.stderr(), 'valid reference again after',
+                                        restarted_epoch))
+
+    def last_errors(count: int = 200) -> list:
+        states = probe.stamped('state', resumed_ns + blend_ns)[-count:]
+        fresh = [m for m in references if stamp_ns(m) > restarted_ns]
+        return _errors_to(fresh, states) if len(states) == count else [math.inf]
+
+    probe.spin_until(lambda: max(last_errors()) < HELD_BAND,
+                     'the plant on the new reference', 20.0)
+    tracking = max(last_errors())
+    record_property('reference_resumed_tracking_error', round(tracking, 4))
+    resumed = max(abs(probe.internal(m, 'e')) for m in probe.stamped('internals', resumed_ns))
+
+    def following() -> bool:
+        latest = probe.status('controller', restarted)
+        return latest is not None and not latest.message.startswith('no valid reference') \
+            and float(_value(latest, 'since_reference_s')) < 0.1
+
+    probe.spin_until(following, 'the resumption on /diagnostics', 5.0)
+    log = controller.stderr()
+    killed_epoch = killed_ns / 1e9
+    # Once for the outage. (A process starting on 2 loaded cores can stall past 20 ms, and the
+    # watchdog then trips for that too: seen as the new reference starts.)
+    assert _count(log, 'no valid reference for 0.02 s: holding its last point',
+                  killed_epoch - 1.0, restarted_epoch) == 1, log
+    assert controller.popen.poll() is None and 'Traceback' not in log, log
+    print('reference killed for %.1f s: the plant within %.3f of the held point %.3f; the new '
+          "reference: the law's |e| <= %.3f from the resumption, |x - y_d| <= %.3f over the "
+          'last 200 states' % (REFERENCE_OUTAGE_S, deviation, held, resumed, tracking))
 
 
 @pytest.mark.ros
