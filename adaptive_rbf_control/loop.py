@@ -632,6 +632,8 @@ class ControllerLoop:
         self.state_ns = -1
         self.computed_ns: Optional[int] = None  # trigger state: the stamp computed last
         self._first_tick_ns: Optional[int] = None
+        self._timer_ns: Optional[int] = None  # the previous timer tick (monotonic)
+        self.own_stalls = 0
         self._compute_sum = 0.0
         self._compute_max = 0.0
         now_ns = time.monotonic_ns() if now_ns is None else now_ns
@@ -704,6 +706,8 @@ class ControllerLoop:
         ``tick_ns`` is the timer's clock (``/clock``, or monotonic in wall time).
         """
         started_ns, started_cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
+        if not self.sim_time:
+            self._own_stall(now_ns)
         if self.watch(now_ns):
             return
         references = self.references
@@ -717,6 +721,23 @@ class ControllerLoop:
             reference = self._reference_at(self.state_ns)
         self._compute(timebase.seconds(tick_ns - self._first_tick_ns), dt, reference,
                       started_ns, started_cpu_ns, now_ns)
+
+    def _own_stall(self, now_ns: int) -> None:
+        """
+        Wall time: count a timer tick more than half a period late as a stall of the loop's own.
+
+        The inputs it may have left unread meanwhile are not missing: of the time since each
+        was last fed within the interval, only one period counts towards its silence
+        (:meth:`guards.Watchdog.excuse`), as the simulator counts its own stalls.
+        """
+        previous_ns, self._timer_ns = self._timer_ns, now_ns
+        if previous_ns is None or 2 * (now_ns - previous_ns) <= 3 * self.period_ns:
+            return
+        self.own_stalls += 1
+        for watchdog in self.watch_inputs.watchdogs.values():
+            if watchdog.last_fed_ns is not None:
+                watchdog.excuse(now_ns - max(previous_ns, watchdog.last_fed_ns)
+                                - self.period_ns)
 
     def _reference_at(self, t_ns: int) -> np.ndarray:
         """Return y_d^(0..order) at the instant ``t_ns``: held, or the latest point moved."""
@@ -957,7 +978,8 @@ class ControllerLoop:
             ('rate_hz', '%.1f' % (new_ticks / elapsed)),
             ('nominal_rate_hz', '%g' % self.values['rate_hz']),
             ('ticks', str(clock.ticks)), ('missed_ticks', str(clock.missed)),
-            ('late_ticks', str(clock.late)), ('rejected_ticks', str(self.rejected_ticks)),
+            ('late_ticks', str(clock.late)), ('own_stalls', str(self.own_stalls)),
+            ('rejected_ticks', str(self.rejected_ticks)),
             ('rejected_states', str(self.rejected_messages['state'])),
             ('rejected_references', str(self.rejected_messages['reference'])),
             ('last_rejection', self.last_rejection),

@@ -278,11 +278,15 @@ def test_timer_ticks_count_dt_and_missed_ticks():
 @pytest.mark.parametrize('safe_effort', ['zero', 'hold'])
 def test_watchdog_trip_publishes_the_safe_effort_and_forgets_the_time_base(safe_effort):
     loop, out = make_loop(safe_effort=safe_effort, effort_min=[-0.5], effort_max=[0.5])
-    t_ns = run_timer(loop, out, 5)
-    computed = out.efforts[-1].effort
-    ticks = len(out.internals)
-    late_ns = t_ns + TIMEOUT_NS + PERIOD_NS
-    loop.on_timer(late_ns, late_ns)  # nothing came for longer than the timeout
+    late_ns = run_timer(loop, out, 5)
+    while True:  # the loop ticks on; nothing comes for longer than the timeout
+        ticks = len(out.internals)
+        loop.on_timer(late_ns, late_ns)
+        if loop.watch_inputs.stale():
+            break
+        late_ns += PERIOD_NS
+    assert late_ns == 4 * PERIOD_NS + TIMEOUT_NS + PERIOD_NS
+    computed = out.efforts[-2].effort
     assert len(out.internals) == ticks  # no tick computed: adaptation frozen
     expected = computed if safe_effort == 'hold' else (0.0,)
     assert out.efforts[-1].effort == expected
@@ -427,16 +431,16 @@ def test_diagnostics_entries_and_the_rate_window():
     status = loop.diagnostics(NS_PER_S // 2, 10 * PERIOD_NS)
     assert (status.level, status.message) == (WARN, '2 ticks missed')
     entries = dict(status.entries)
-    assert list(entries)[:20] == [
+    assert list(entries)[:21] == [
         'law', 'plant', 'trigger', 'time', 'rate_hz', 'nominal_rate_hz', 'ticks',
-        'missed_ticks', 'late_ticks', 'rejected_ticks', 'rejected_states',
+        'missed_ticks', 'late_ticks', 'own_stalls', 'rejected_ticks', 'rejected_states',
         'rejected_references', 'last_rejection', 'state_timeouts', 'reference_timeouts',
         'since_state_s', 'since_reference_s', 'state_age_s', 'compute_time_mean_s',
         'compute_time_max_s']
     assert (entries['law'], entries['time'], entries['rate_hz'], entries['ticks']) == (
         'theorem2', 'wall', '22.0', '11')
     assert entries['state_age_s'] == '0.001000' and entries['kv'] == '20.0'
-    assert set(list(entries)[20:]) == {
+    assert set(list(entries)[21:]) == {
         name for name, spec in loop.specs.items() if not spec.read_only}
     assert all(isinstance(value, str) for value in entries.values())
     status = loop.diagnostics(NS_PER_S, 10 * PERIOD_NS)
@@ -713,7 +717,10 @@ def test_a_state_lost_as_the_reference_comes_back_leaves_no_blend():
     loop, out, tape, plant, reference = scenario_loop('example1_f_g_unknown')
     lost_ns = drive(loop, 0, 30 * STEP_NS, reference) - STEP_NS
     quiet_ns = drive(loop, lost_ns + STEP_NS, lost_ns + 100 * STEP_NS)  # held, then no state
-    back_ns = quiet_ns + TIMEOUT_NS + STEP_NS
+    back_ns = quiet_ns  # the first tick with the last state older than the timeout
+    while back_ns - (quiet_ns - STEP_NS) <= TIMEOUT_NS:
+        back_ns += STEP_NS
+    drive(loop, quiet_ns, back_ns, state=False)  # the loop ticks on without a state
     loop.on_reference(trajectory(plant, reference.sample(0.0), back_ns), back_ns, back_ns)
     loop.on_timer(back_ns, back_ns)  # the state's trip, before any tick on the new reference
     assert out.logs[-1][1].startswith('no valid state for 0.02 s')
@@ -741,3 +748,31 @@ def test_lockstep_waits_for_a_lost_reference_and_holds_nothing():
     assert 'no valid reference for 0.02 s: waiting (simulated time' in out.logs[-1][1]
     status = loop.diagnostics(TIMEOUT_NS + 1, 0)
     assert (status.level, status.message.endswith(': waiting')) == (WARN, True)
+
+
+@pytest.mark.parametrize('interval', [51, 2, 1])
+def test_an_own_stall_of_the_loop_is_not_a_missing_state(interval):
+    """A timer tick 50 ms late finds the state 51 ms old: not stale, the loop was not running."""
+    loop, out = make_loop()
+    t_ns = run_timer(loop, out, 5) - PERIOD_NS  # the last tick, and the last state
+    late_ns = t_ns + interval * PERIOD_NS
+    loop.on_timer(late_ns, late_ns)
+    assert loop.watch_inputs.stale() == [] and not any(
+        severity == 'warning' for severity, _ in out.logs)
+    assert loop.own_stalls == (1 if interval > 1 else 0)
+    entries = dict(loop.diagnostics(late_ns, late_ns).entries)
+    assert entries['own_stalls'] == str(loop.own_stalls)
+
+
+def test_a_state_missing_while_the_loop_runs_still_trips_after_the_timeout():
+    """After an own stall, a simulator that stays silent trips the watchdog 20 ticks later."""
+    loop, out = make_loop()
+    t_ns = run_timer(loop, out, 5)
+    t_ns += 50 * PERIOD_NS
+    loop.on_timer(t_ns, t_ns)
+    ticks = 0
+    while not loop.watch_inputs.stale():
+        t_ns += PERIOD_NS
+        ticks += 1
+        loop.on_timer(t_ns, t_ns)
+    assert ticks == TIMEOUT_NS // PERIOD_NS
