@@ -218,14 +218,19 @@ class Watchdog:
         self.tripped = False
         return now_ns - self.tripped_ns
 
-    def check(self, now_ns: int) -> bool:
-        """Return True exactly when this call finds the timeout newly passed."""
+    def check(self, now_ns: int, count: bool = True) -> bool:
+        """
+        Return True exactly when this call finds the timeout newly passed.
+
+        ``count`` False trips without counting an episode (a wait before there was anything
+        to lose, such as a loop's input before its first tick).
+        """
         if self.tripped or self.last_fed_ns is None:
             return False
         if now_ns - self.last_fed_ns - self.excused_ns <= self.timeout_ns:
             return False
         self.tripped = True
-        self.episodes += 1
+        self.episodes += count
         self.tripped_ns = self.last_fed_ns + self.excused_ns + self.timeout_ns
         return True
 

@@ -534,9 +534,10 @@ class InputWatch:
         self.watchdogs = {topic: guards.Watchdog(timeout_ns) for topic in INPUTS}
         self.timeout_ns = timeout_ns
 
-    def check(self, now_ns: int) -> List[str]:
-        """Return the inputs this call finds newly stale."""
-        return [topic for topic, watchdog in self.watchdogs.items() if watchdog.check(now_ns)]
+    def check(self, now_ns: int, count: bool = True) -> List[str]:
+        """Return the inputs this call finds newly stale (``count``: as episodes)."""
+        return [topic for topic, watchdog in self.watchdogs.items()
+                if watchdog.check(now_ns, count)]
 
     def stale(self) -> List[str]:
         """Return the inputs stale now."""
@@ -827,7 +828,8 @@ class ControllerLoop:
         It must not with an input stale, unless it is the reference and the loop holds it
         (`SetPointHold`); in wall time the safe effort is out then.
         """
-        tripped = self.watch_inputs.check(now_ns)
+        # In wall time a stale input before the first tick is a wait, not an episode.
+        tripped = self.watch_inputs.check(now_ns, bool(self.clock.ticks) or self.sim_time)
         watchdogs = self.watch_inputs.watchdogs
         if watchdogs['state'].tripped:
             held = False

@@ -129,7 +129,7 @@ def command(node: str, name: str, value: str) -> dict:
                 (DescribeParameters, 'describe_parameters',
                  DescribeParameters.Request(names=[name]))):
             proxy = client.create_client(kind, '%s/%s' % (node, service))
-            if not proxy.wait_for_service(timeout_sec=10.0):
+            if not proxy.wait_for_service(timeout_sec=60.0):
                 raise RuntimeError('%s/%s not found' % (node, service))
             started = time.monotonic()
             future = proxy.call_async(request)

@@ -323,6 +323,8 @@ def test_no_safe_effort_before_the_first_tick_nor_in_simulated_time():
     loop.watch(TIMEOUT_NS + 1)
     assert out.efforts == [] and 'no effort computed yet' in out.logs[0][1]
     assert not loop.hold.armed
+    entries = dict(loop.diagnostics(TIMEOUT_NS + 1, 0).entries)
+    assert entries['state_timeouts'] == '0'  # a wait before the first tick, not an episode
     loop, out = make_loop(sim_time=True, trigger='state')
     loop.on_state(state(0), 0, 0)
     loop.on_reference(reference(0), 0, 0)
