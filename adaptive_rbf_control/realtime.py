@@ -27,6 +27,8 @@ HOW_TO_ALLOW = (
     '/etc/security/limits.conf: "@realtime - rtprio 99" and "@realtime - memlock unlimited"; '
     'log in again (in a container: --cap-add=sys_nice --ulimit rtprio=99 '
     '--ulimit memlock=-1)')
+#: The capability that grants any SCHED_FIFO priority (Linux).
+CAP_SYS_NICE = 23
 #: mlockall's flags (Linux): the pages mapped now and every page mapped later.
 MCL_CURRENT, MCL_FUTURE = 1, 2
 #: How the collector runs, by ``ADAPTIVE_RBF_GC`` (for comparisons): between callbacks after
@@ -34,7 +36,7 @@ MCL_CURRENT, MCL_FUTURE = 1, 2
 GC_VARIABLE = 'ADAPTIVE_RBF_GC'
 GC_MODES = ('slack', 'freeze', 'python')
 
-__all__ = ['apply', 'GC_MODES', 'GC_VARIABLE', 'HOW_TO_ALLOW', 'Options', 'Outcome',
+__all__ = ['apply', 'fifo_allowed', 'GC_MODES', 'GC_VARIABLE', 'HOW_TO_ALLOW', 'Options', 'Outcome',
            'Pauses', 'threads']
 
 
@@ -75,6 +77,19 @@ class Outcome(NamedTuple):
         if not self.refused:
             return None
         return 'refused: %s; the loop runs on. %s' % ('; '.join(self.refused), HOW_TO_ALLOW)
+
+
+def fifo_allowed(priority: int) -> bool:
+    """Tell whether this process may take SCHED_FIFO ``priority`` (CAP_SYS_NICE or rtprio)."""
+    try:
+        with open('/proc/self/status') as status:
+            caps = next(line for line in status if line.startswith('CapEff'))
+        if int(caps.split()[1], 16) & (1 << CAP_SYS_NICE):
+            return True
+        import resource
+        return resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= priority
+    except (OSError, StopIteration, ValueError, AttributeError):
+        return False
 
 
 def threads() -> List[int]:

@@ -16,8 +16,9 @@ publish wall time) in ns, shape (K, 2). ``echo``: one node that publishes on ``p
 ``sensor_msgs/JointState`` it receives on ``ping``, with the QoS of the loop's topics. All
 spin the way the package's nodes do (the executor of
 :func:`adaptive_rbf_control.ros_common.make_executor`, chosen by ``ADAPTIVE_RBF_EXECUTOR``,
-with ``spin_once`` and a timeout), stop on SIGINT or SIGTERM and never run longer than their
-duration or timeout.
+with ``spin_once`` and a timeout), at the loop's default scheduling (``thread_priority``
+50: SCHED_FIFO where the system allows it, as the nodes), stop on SIGINT or SIGTERM and never
+run longer than their duration or timeout.
 """
 
 import argparse
@@ -25,7 +26,7 @@ import sys
 import time
 from typing import List, Optional
 
-from adaptive_rbf_control import cdr, ros_common
+from adaptive_rbf_control import cdr, parameters, realtime, ros_common
 import numpy as np
 import rclpy
 from rclpy.node import Node
@@ -104,12 +105,15 @@ def main(argv: Optional[List[str]] = None) -> int:
         if args.kind in ('timer', 'publish'):
             kind = BareTimer if args.kind == 'timer' else BarePublish
             node = kind(args.rate, int(args.rate * args.duration) + 1)
+        else:
+            node = BareEcho()
+        realtime.apply(realtime.Options.of(parameters.defaults(parameters.REALTIME)))
+        if args.kind in ('timer', 'publish'):
             deadline = time.monotonic() + args.duration + 30.0
             _spin(node, stop, lambda: node.count >= len(node.times)
                   or time.monotonic() > deadline)
             np.save(args.out, node.times[:node.count])
         else:
-            node = BareEcho()
             deadline = time.monotonic() + args.timeout
             _spin(node, stop, lambda: time.monotonic() > deadline)
         node.destroy_node()

@@ -16,30 +16,24 @@ import sys
 
 from adaptive_rbf_control import parameters, realtime
 import pytest
+from privileges import NEEDS_FIFO
 
 _APPLY = """
 import json, os, sys
 from adaptive_rbf_control import realtime
 options = realtime.Options(*json.loads(sys.argv[1]))
+allowed = realtime.fifo_allowed(50)
 outcome = realtime.apply(options)
 policies = sorted({os.sched_getscheduler(t) for t in realtime.threads()})
 priorities = sorted({os.sched_getparam(t).sched_priority for t in realtime.threads()})
 affinity = sorted(os.sched_getaffinity(0))
 print(json.dumps({'applied': outcome.applied, 'refused': outcome.refused,
                   'warning': outcome.warning(), 'policies': policies,
-                  'priorities': priorities, 'affinity': affinity}))
+                  'priorities': priorities, 'affinity': affinity, 'allowed': allowed}))
 """
 _UNPRIVILEGED = ('setpriv', '--bounding-set=-sys_nice,-ipc_lock',
                  '--inh-caps=-sys_nice,-ipc_lock', '--')
 
-
-def _privileged() -> bool:
-    try:
-        with open('/proc/self/status') as status:
-            caps = next(line for line in status if line.startswith('CapEff'))
-    except (OSError, StopIteration):
-        return False
-    return bool(int(caps.split()[1], 16) & (1 << 23))  # CAP_SYS_NICE
 
 
 def _apply_in_child(options: realtime.Options, prefix=(), memlock_kib=None) -> dict:
@@ -88,12 +82,12 @@ def test_other_arrays_still_refuse_empty():
         spec.check([])
 
 
-@pytest.mark.skipif(not _privileged(), reason='needs CAP_SYS_NICE to grant SCHED_FIFO')
+@NEEDS_FIFO
 def test_fifo_affinity_and_locked_memory_on_every_thread():
     """Allowed, every thread of the process is at SCHED_FIFO 50 and on the CPU given."""
     cpu = sorted(os.sched_getaffinity(0))[-1]
     seen = _apply_in_child(realtime.Options(50, (cpu,), True))
-    assert seen['refused'] == [] and seen['warning'] is None
+    assert seen['refused'] == [] and seen['warning'] is None and seen['allowed'] is True
     assert seen['policies'] == [os.SCHED_FIFO] and seen['priorities'] == [50]
     assert seen['affinity'] == [cpu]
     assert 'memory locked' in seen['applied']
@@ -112,7 +106,7 @@ def test_refused_options_give_one_warning_and_the_process_runs_on():
     for needed in ('thread_priority 50', 'lock_memory', 'rtprio', 'limits.conf',
                    'realtime', 'the loop runs on'):
         assert needed in warning, needed
-    assert seen['policies'] == [os.SCHED_OTHER]
+    assert seen['policies'] == [os.SCHED_OTHER] and seen['allowed'] is False
 
 
 def test_an_unknown_cpu_is_refused_with_the_cpus_allowed():

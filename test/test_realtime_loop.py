@@ -16,6 +16,7 @@ import sys
 import time
 
 import pytest
+from privileges import NEEDS_FIFO
 from waiting import complete_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,14 +56,9 @@ def _wait_for(condition, what: str, timeout_s: float, processes=()) -> None:
         time.sleep(0.1)
 
 
-def _privileged() -> bool:
-    with open('/proc/self/status') as status:
-        caps = next(line for line in status if line.startswith('CapEff'))
-    return bool(int(caps.split()[1], 16) & (1 << 23))  # CAP_SYS_NICE
-
 
 @pytest.mark.ros
-@pytest.mark.skipif(not _privileged(), reason='needs CAP_SYS_NICE to grant SCHED_FIFO')
+@NEEDS_FIFO
 def test_every_thread_runs_at_fifo_and_blocks_between_ticks(node_processes):
     """Every thread of the three nodes at SCHED_FIFO 50; none busy a core (no busy-wait)."""
     wall = ('--ros-args', '--params-file', str(CONFIG))
@@ -106,7 +102,7 @@ def test_without_the_privilege_each_node_warns_once_and_the_loop_runs(node_proce
 
 
 @pytest.mark.ros
-@pytest.mark.skipif(not _privileged(), reason='needs CAP_SYS_NICE to grant SCHED_FIFO')
+@NEEDS_FIFO
 def test_under_load_the_loop_at_its_defaults_trips_no_watchdog(node_processes, tmp_path):
     """
     A CPU-bound process on every core: no watchdog trip, small error, nothing lost.
