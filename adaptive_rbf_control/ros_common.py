@@ -366,7 +366,7 @@ def run(node_factory: Callable[[], Node], name: str,
             return 1
         executor.add_node(node)
         pauses.start()
-        start_realtime(node)
+        start_realtime(node, os.environ.get(EXECUTOR_VARIABLE, 'events'))
         while not stop.requested and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
             pauses.slack()
@@ -384,15 +384,25 @@ def run(node_factory: Callable[[], Node], name: str,
     return 0
 
 
-def start_realtime(node: Node) -> Optional[realtime.Outcome]:
+def start_realtime(node: Node, executor: str = 'events') -> Optional[realtime.Outcome]:
     """
     Apply the node's ``realtime_options`` to its process; log what was applied and refused.
 
-    Returns the outcome, or None for a node without options.
+    With an executor other than the EventsExecutor (``ADAPTIVE_RBF_EXECUTOR``, for
+    comparisons) no SCHED_FIFO priority is taken: rclpy's Python wait loops keep a core busy
+    (an idle controller at 1 kHz: single 45 %, multi 90 % of a core, events 9 %), which at
+    FIFO priority would starve the machine. Returns the outcome, or None for a node without
+    options.
     """
     options = getattr(node, 'realtime_options', None)
     if options is None:
         return None
+    if executor != 'events' and options.thread_priority:
+        node.get_logger().warning(
+            'real time: thread_priority %d not taken with %s=%s: its wait loop keeps a core '
+            'busy, which at SCHED_FIFO would starve the machine (the default, events, blocks '
+            'between callbacks)' % (options.thread_priority, EXECUTOR_VARIABLE, executor))
+        options = options._replace(thread_priority=0)
     outcome = realtime.apply(options)
     if outcome.applied:
         node.get_logger().info('real time: %s' % ', '.join(outcome.applied))

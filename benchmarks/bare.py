@@ -17,11 +17,12 @@ publish wall time) in ns, shape (K, 2). ``echo``: one node that publishes on ``p
 spin the way the package's nodes do (the executor of
 :func:`adaptive_rbf_control.ros_common.make_executor`, chosen by ``ADAPTIVE_RBF_EXECUTOR``,
 with ``spin_once`` and a timeout), at the loop's default scheduling (``thread_priority``
-50: SCHED_FIFO where the system allows it, as the nodes), stop on SIGINT or SIGTERM and never
-run longer than their duration or timeout.
+50: SCHED_FIFO where the system allows it, with the EventsExecutor only, as the nodes), stop
+on SIGINT or SIGTERM and never run longer than their duration or timeout.
 """
 
 import argparse
+import os
 import sys
 import time
 from typing import List, Optional
@@ -107,7 +108,8 @@ def main(argv: Optional[List[str]] = None) -> int:
             node = kind(args.rate, int(args.rate * args.duration) + 1)
         else:
             node = BareEcho()
-        realtime.apply(realtime.Options.of(parameters.defaults(parameters.REALTIME)))
+        if os.environ.get(ros_common.EXECUTOR_VARIABLE, 'events') == 'events':
+            realtime.apply(realtime.Options.of(parameters.defaults(parameters.REALTIME)))
         if args.kind in ('timer', 'publish'):
             deadline = time.monotonic() + args.duration + 30.0
             _spin(node, stop, lambda: node.count >= len(node.times)

@@ -139,3 +139,16 @@ def test_under_load_the_loop_at_its_defaults_trips_no_watchdog(node_processes, t
     reader = RecordingReader(recording)
     recorded = sum(1 for m in reader.messages() if m.topic == '/controller/internals')
     assert reader.complete and recorded >= result['ticks'], (recorded, result['ticks'])
+
+
+@pytest.mark.ros
+@NEEDS_FIFO
+@pytest.mark.parametrize('executor', ['single', 'multi'])
+def test_a_polling_executor_takes_no_fifo_priority(node_processes, ros_env, executor):
+    """rclpy's Python executors keep a core busy: at FIFO they would starve the machine."""
+    ros_env['ADAPTIVE_RBF_EXECUTOR'] = executor  # the environment node_processes starts with
+    controller = node_processes('controller', *_NODES['controller'])
+    _wait_for(lambda: 'not taken with ADAPTIVE_RBF_EXECUTOR=%s' % executor
+              in controller.stderr(), 'the warning', 60.0, [controller])
+    policies = {policy for _, policy, _, _ in _threads(controller.popen.pid).values()}
+    assert policies == {os.SCHED_OTHER}
