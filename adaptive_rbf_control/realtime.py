@@ -36,8 +36,8 @@ MCL_CURRENT, MCL_FUTURE = 1, 2
 GC_VARIABLE = 'ADAPTIVE_RBF_GC'
 GC_MODES = ('slack', 'freeze', 'python')
 
-__all__ = ['apply', 'fifo_allowed', 'GC_MODES', 'GC_VARIABLE', 'HOW_TO_ALLOW', 'Options', 'Outcome',
-           'Pauses', 'threads']
+__all__ = ['apply', 'fifo_allowed', 'GC_MODES', 'GC_VARIABLE', 'HOW_TO_ALLOW', 'Options',
+           'Outcome', 'Pauses', 'threads']
 
 
 class Options(NamedTuple):

@@ -15,8 +15,8 @@ import subprocess
 import sys
 
 from adaptive_rbf_control import parameters, realtime
-import pytest
 from privileges import NEEDS_FIFO
+import pytest
 
 _APPLY = """
 import json, os, sys
@@ -33,7 +33,6 @@ print(json.dumps({'applied': outcome.applied, 'refused': outcome.refused,
 """
 _UNPRIVILEGED = ('setpriv', '--bounding-set=-sys_nice,-ipc_lock',
                  '--inh-caps=-sys_nice,-ipc_lock', '--')
-
 
 
 def _apply_in_child(options: realtime.Options, prefix=(), memlock_kib=None) -> dict:

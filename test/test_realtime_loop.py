@@ -15,8 +15,8 @@ import subprocess
 import sys
 import time
 
-import pytest
 from privileges import NEEDS_FIFO
+import pytest
 from waiting import complete_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,7 +54,6 @@ def _wait_for(condition, what: str, timeout_s: float, processes=()) -> None:
                                                                     process.stderr())
         assert time.monotonic() < deadline, 'timed out waiting for %s' % what
         time.sleep(0.1)
-
 
 
 @pytest.mark.ros
@@ -145,7 +144,7 @@ def test_under_load_the_loop_at_its_defaults_trips_no_watchdog(node_processes, t
 @NEEDS_FIFO
 @pytest.mark.parametrize('executor', ['single', 'multi'])
 def test_a_polling_executor_takes_no_fifo_priority(node_processes, ros_env, executor):
-    """rclpy's Python executors keep a core busy: at FIFO they would starve the machine."""
+    """The Python executors of rclpy keep a core busy: at FIFO they would starve the rest."""
     ros_env['ADAPTIVE_RBF_EXECUTOR'] = executor  # the environment node_processes starts with
     controller = node_processes('controller', *_NODES['controller'])
     _wait_for(lambda: 'not taken with ADAPTIVE_RBF_EXECUTOR=%s' % executor
