@@ -24,6 +24,8 @@ from typing import Dict, List, Optional
 LOADS = ('quiet', 'cpu', 'cpu+ros')
 #: Seconds between two ROS commands of the ``cpu+ros`` load.
 COMMAND_PERIOD_S = 2.0
+#: Longest a command waits for the controller's services (its start-up under load).
+SERVICE_WAIT_S = 30.0
 #: Longest a case may take beyond its duration (start-up under load, stop).
 CASE_SLACK_S = 240.0
 
@@ -68,12 +70,12 @@ class Load:
 
     def _commands(self) -> None:
         while not self._stop.wait(COMMAND_PERIOD_S):
-            done = subprocess.run([sys.executable, '-m', 'benchmarks.realtime', 'command',
-                                   *self._command], capture_output=True, text=True,
-                                  env=self._env, timeout=60)
             try:
+                done = subprocess.run([sys.executable, '-m', 'benchmarks.realtime', 'command',
+                                       *self._command], capture_output=True, text=True,
+                                      env=self._env, timeout=2 * SERVICE_WAIT_S)
                 self.answers.extend(json.loads(done.stdout)['answers_s'])
-            except (ValueError, KeyError):
+            except (ValueError, KeyError, subprocess.TimeoutExpired):
                 self.failed += 1
 
     def __exit__(self, *exc) -> None:
@@ -129,7 +131,7 @@ def command(node: str, name: str, value: str) -> dict:
                 (DescribeParameters, 'describe_parameters',
                  DescribeParameters.Request(names=[name]))):
             proxy = client.create_client(kind, '%s/%s' % (node, service))
-            if not proxy.wait_for_service(timeout_sec=60.0):
+            if not proxy.wait_for_service(timeout_sec=SERVICE_WAIT_S):
                 raise RuntimeError('%s/%s not found' % (node, service))
             started = time.monotonic()
             future = proxy.call_async(request)
