@@ -424,8 +424,8 @@ RECORDER = (
        'recorder is busy)', read_only=True, low=1, high=1000000),
     _p('record_parameters', True, "write every node's parameters as metadata records",
        read_only=True),
-) + _realtime(0, "normal by default; under load give it one below the loop's (e.g. 40), so "
-              'it keeps every message without delaying a tick')
+) + _realtime(0, "normal by default; under load one below the loop's (e.g. 40) keeps every "
+              'message where the cores have room beside the loop (README, "Real time")')
 
 TABLES = {'controller': CONTROLLER, 'reference': REFERENCE, 'simulator': SIMULATOR,
           'scenario': SCENARIO, 'recorder': RECORDER}

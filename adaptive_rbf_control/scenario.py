@@ -57,7 +57,7 @@ NODE_MODULES = {'controller': 'adaptive_rbf_control.nodes.controller',
 STARTUP_TIMEOUT_S = 60.0
 #: Longest time without a new tick before the run is declared stalled.
 STALL_TIMEOUT_S = 15.0
-#: The runner and its recorder run this far below the loop's SCHED_FIFO priority.
+#: The runner (its watcher) runs this far below the loop's SCHED_FIFO priority.
 WATCH_PRIORITY_BELOW = 10
 #: Waits after SIGINT, then after SIGTERM, before the next signal.
 STOP_WAITS_S = (10.0, 3.0)
@@ -361,8 +361,8 @@ class ScenarioRun:
         self.options = {name: json.dumps(value) for name, value in (options or {}).items()}
         loop_priority = (options or {}).get('thread_priority',
                                             scenario.controller['thread_priority'])
-        #: This process and the recorder: SCHED_FIFO below the loop (a measuring instrument
-        #: that must not lose messages under load, nor delay a tick).
+        #: This process: SCHED_FIFO below the loop (a measuring instrument that must not
+        #: lose messages under load, nor delay a tick).
         self.watch_priority = max(0, loop_priority - WATCH_PRIORITY_BELOW)
         self.config = config
         self.realtime = realtime
@@ -433,8 +433,7 @@ class ScenarioRun:
             watcher.offer_topics()
             # Log times are the recorder's wall clock, as ros2 bag record's by default; the
             # stamps inside the messages carry the simulated time.
-            overrides = {'output': self.record, 'overwrite': 'true',
-                         'thread_priority': str(self.watch_priority)}
+            overrides = {'output': self.record, 'overwrite': 'true'}
             self.recorder = NodeProcess('recorder', node_command(NODE_MODULES['recorder'], None,
                                                                  overrides))
             self._spin_until(lambda: all(watcher.subscribed(topic, 'recorder')

@@ -104,23 +104,19 @@ def test_without_the_privilege_each_node_warns_once_and_the_loop_runs(node_proce
 @NEEDS_FIFO
 def test_under_load_the_loop_at_its_defaults_trips_no_watchdog(node_processes, tmp_path):
     """
-    A CPU-bound process on every core: no watchdog trip, small error, nothing lost.
+    A CPU-bound process on every core: no watchdog trip, small error, commands answered.
 
     Bounds: the RMS error after adaptation within 1 % of the reference's amplitude (1), the
     largest error within 10 % of it. The issue measured this load without the options at
     RMS 0.076 and max 3.1 (ten watchdog warnings); a quiet run gives RMS 6e-4, max 6e-3.
-    The recording (the runner's recorder, below the loop) has every tick the runner saw, and
-    a parameter set from a normal process, as ``ros2 param set`` is, gets its answer.
+    A parameter set from a normal process, as ``ros2 param set`` is, gets its answer.
     """
-    from adaptive_rbf_control.recording.reader import RecordingReader
     hogs = [subprocess.Popen([sys.executable, '-c', 'while True: pass'])
             for _ in range(os.cpu_count() or 1)]
     try:
         summary = tmp_path / 'summary.json'
-        recording = tmp_path / 'run.mcap'
         runner = node_processes('scenario', *RUNNER, str(CONFIG), '--realtime',
-                                '--duration', '8', '--summary-json', str(summary),
-                                '--record', str(recording))
+                                '--duration', '8', '--summary-json', str(summary))
         command = node_processes('command', '-m', 'benchmarks.realtime', 'command',
                                  '/controller', 'kv', '20.0')
         assert command.wait(120.0) == 0, command.stderr()
@@ -135,9 +131,6 @@ def test_under_load_the_loop_at_its_defaults_trips_no_watchdog(node_processes, t
     assert result['rms_after'][0] < 0.01, result
     assert result['max_abs_error'][0] < 0.1, result
     assert len(json.loads(command.stdout())['answers_s']) == 2
-    reader = RecordingReader(recording)
-    recorded = sum(1 for m in reader.messages() if m.topic == '/controller/internals')
-    assert reader.complete and recorded >= result['ticks'], (recorded, result['ticks'])
 
 
 @pytest.mark.ros
