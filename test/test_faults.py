@@ -344,13 +344,19 @@ def _clean_exit(process, status: int) -> None:
     assert 'Traceback' not in process.stderr(), process.stderr()
 
 
-def _wall_loop(node_processes, config: Path, suffix: str = ''):
-    """Start controller, simulator and reference in wall time on ``config``."""
-    files = ('--ros-args', '--params-file', str(config))
+def _wall_loop(node_processes, config: Path, suffix: str = '', *extra: str):
+    """Start controller, simulator and reference in wall time on ``config`` (``extra``: -p)."""
+    files = ('--ros-args', '--params-file', str(config), *extra)
     return (node_processes('controller' + suffix, *CONTROLLER, *files),
             node_processes('siso_sim' + suffix, *SIMULATOR, 'siso_sim', *files,
                            '-p', 'lockstep:=false'),
             node_processes('reference' + suffix, *REFERENCE, *files))
+
+
+#: The loop at normal scheduling, for a test whose probe must see every message at 1 kHz: at
+#: SCHED_FIFO the loop's three nodes leave the probe (this process, normal priority) too little
+#: of two cores to keep up with four topics (README, "Real time").
+NORMAL_SCHEDULING = ('-p', 'thread_priority:=0')
 
 
 def _effort_is(value: float):
@@ -795,7 +801,7 @@ def test_reference_killed_the_controller_holds_its_last_point(
     references = []
     probe.node.create_subscription(JointTrajectory, 'reference', references.append,
                                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    controller, _, reference = _wall_loop(node_processes, EXAMPLE1)
+    controller, _, reference = _wall_loop(node_processes, EXAMPLE1, '', *NORMAL_SCHEDULING)
     blend_ns = round(parameters.defaults(parameters.CONTROLLER)['hold_blend_s'] * 1e9)
     probe.spin_until(probe.tracking, 'Example 1 to track (|e| < 0.05 for 200 ticks)')
     tracking_ns = time.time_ns()
@@ -808,15 +814,18 @@ def test_reference_killed_the_controller_holds_its_last_point(
     probe.spin_until(lambda: 'no valid reference' in getattr(
         probe.status('controller', killed), 'message', ''), 'the trip on /diagnostics', 5.0)
     status = probe.status('controller', killed)
-    # The probe has the last reference too once it prints as the point the controller holds.
-    probe.spin_until(lambda: 'y_d = [%g]' % references[-1].points[-1].positions[0]
-                     in status.message, 'the held point in %r' % status.message, 5.0)
-    held = references[-1].points[-1].positions[0]
+    # The point held is one of the last the probe has: a SIGKILL between two readers' copies
+    # of a message can leave either reader one message behind the other.
+    said = re.search(r'y_d = \[([^\]]*)\]', status.message).group(1)
+    probe.spin_until(lambda: said in ['%g' % m.points[-1].positions[0] for m in references[-5:]],
+                     'the held point in %r' % status.message, 5.0)
+    held = float(said)
     probe.spin_until(lambda: time.monotonic() - killed > REFERENCE_OUTAGE_S,
                      'the outage', REFERENCE_OUTAGE_S + 1.0)  # the fault itself
     restarted, restarted_ns = time.monotonic(), time.time_ns()
     restarted_epoch = restarted_ns / 1e9
-    node_processes('reference_2', *REFERENCE, '--ros-args', '--params-file', str(EXAMPLE1))
+    node_processes('reference_2', *REFERENCE, '--ros-args', '--params-file', str(EXAMPLE1),
+                   *NORMAL_SCHEDULING)
     # Every state and tick of the outage is in once some stamped after it are.
     probe.spin_until(lambda: probe.stamped('state', restarted_ns)
                      and probe.stamped('internals', restarted_ns), 'ticks after the outage')
