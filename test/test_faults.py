@@ -40,6 +40,10 @@ REFERENCE = ('-m', 'adaptive_rbf_control.nodes.reference')
 SIMULATOR = ('-m', 'plant_sims.sim_node')
 RECORDER = ('-m', 'adaptive_rbf_control.nodes.recorder')
 RUNNER = ('-m', 'adaptive_rbf_control.scenario')
+#: The wall-time fault tests run the loop at normal scheduling: their probe (this process, at
+#: normal priority) must see every message at 1 kHz, and at SCHED_FIFO the loop's three nodes
+#: leave it too little of two cores (README, "Real time"). The faults do not depend on it.
+NORMAL_SCHEDULING = ('-p', 'thread_priority:=0')
 STARTUP_S = 45.0
 NON_FINITE = (math.nan, math.inf, -math.inf)
 # One scenario per law: the paper's setups (the MEMS with Theorem 1 has order 3).
@@ -344,19 +348,13 @@ def _clean_exit(process, status: int) -> None:
     assert 'Traceback' not in process.stderr(), process.stderr()
 
 
-def _wall_loop(node_processes, config: Path, suffix: str = '', *extra: str):
-    """Start controller, simulator and reference in wall time on ``config`` (``extra``: -p)."""
-    files = ('--ros-args', '--params-file', str(config), *extra)
+def _wall_loop(node_processes, config: Path, suffix: str = ''):
+    """Start controller, simulator and reference in wall time on ``config``, normal scheduling."""
+    files = ('--ros-args', '--params-file', str(config), *NORMAL_SCHEDULING)
     return (node_processes('controller' + suffix, *CONTROLLER, *files),
             node_processes('siso_sim' + suffix, *SIMULATOR, 'siso_sim', *files,
                            '-p', 'lockstep:=false'),
             node_processes('reference' + suffix, *REFERENCE, *files))
-
-
-#: The loop at normal scheduling, for a test whose probe must see every message at 1 kHz: at
-#: SCHED_FIFO the loop's three nodes leave the probe (this process, normal priority) too little
-#: of two cores to keep up with four topics (README, "Real time").
-NORMAL_SCHEDULING = ('-p', 'thread_priority:=0')
 
 
 def _effort_is(value: float):
@@ -711,7 +709,7 @@ def test_simulator_killed_and_restarted_the_controller_recovers(
     restarted, restarted_ns = time.monotonic(), time.time_ns()
     restarted_epoch = restarted_ns / 1e9
     node_processes('siso_sim_2', *SIMULATOR, 'siso_sim', '--ros-args', '--params-file',
-                   str(EXAMPLE1), '-p', 'lockstep:=false')
+                   str(EXAMPLE1), '-p', 'lockstep:=false', *NORMAL_SCHEDULING)
     # The new simulator's states, and so the ticks computed from them, are stamped after now.
     probe.spin_until(lambda: probe.stamped('internals', restarted_ns), 'ticks again')
     resumed = probe.stamped('internals', restarted_ns)[0]
@@ -801,7 +799,7 @@ def test_reference_killed_the_controller_holds_its_last_point(
     references = []
     probe.node.create_subscription(JointTrajectory, 'reference', references.append,
                                    QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    controller, _, reference = _wall_loop(node_processes, EXAMPLE1, '', *NORMAL_SCHEDULING)
+    controller, _, reference = _wall_loop(node_processes, EXAMPLE1)
     blend_ns = round(parameters.defaults(parameters.CONTROLLER)['hold_blend_s'] * 1e9)
     probe.spin_until(probe.tracking, 'Example 1 to track (|e| < 0.05 for 200 ticks)')
     tracking_ns = time.time_ns()
@@ -917,7 +915,8 @@ def test_controller_killed_the_simulator_applies_zero(node_processes, probe, rec
         'a stale command was integrated'
     restarted, restarted_ns = time.monotonic(), time.time_ns()
     restarted_epoch = restarted_ns / 1e9
-    node_processes('controller_2', *CONTROLLER, '--ros-args', '--params-file', str(EXAMPLE1))
+    node_processes('controller_2', *CONTROLLER, '--ros-args', '--params-file', str(EXAMPLE1),
+                   *NORMAL_SCHEDULING)
     probe.spin_until(lambda: probe.first_at('state', lambda m: list(m.effort) != [0.0],
                                             restarted) is not None, 'efforts again')
     controlled = probe.first_at('state', lambda m: list(m.effort) != [0.0], restarted)
