@@ -915,10 +915,14 @@ def test_controller_killed_the_simulator_applies_zero(node_processes, probe, rec
         'a stale command was integrated'
     restarted, restarted_ns = time.monotonic(), time.time_ns()
     restarted_epoch = restarted_ns / 1e9
-    node_processes('controller_2', *CONTROLLER, '--ros-args', '--params-file', str(EXAMPLE1),
-                   *NORMAL_SCHEDULING)
-    probe.spin_until(lambda: probe.first_at('state', lambda m: list(m.effort) != [0.0],
-                                            restarted) is not None, 'efforts again')
+    controller_2 = node_processes('controller_2', *CONTROLLER, '--ros-args', '--params-file',
+                                  str(EXAMPLE1), *NORMAL_SCHEDULING)
+    try:
+        probe.spin_until(lambda: probe.first_at('state', lambda m: list(m.effort) != [0.0],
+                                                restarted) is not None, 'efforts again')
+    except AssertionError as error:  # what the two nodes said, for the next one to look at
+        raise AssertionError('%s\n--- siso_sim:\n%s\n--- controller_2:\n%s' % (
+            error, simulator.stderr()[-3000:], controller_2.stderr()[-2000:])) from None
     controlled = probe.first_at('state', lambda m: list(m.effort) != [0.0], restarted)
     # The new controller's ticks are of states published after it started, so after now.
     probe.spin_until(lambda: probe.tracking(after_ns=restarted_ns), 'tracking again')
