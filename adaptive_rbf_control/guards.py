@@ -239,6 +239,15 @@ class Watchdog:
         if self.last_fed_ns is not None and not self.tripped:
             self.excused_ns += max(int(ns), 0)
 
+    def excuse_stall(self, previous_ns: int, now_ns: int, period_ns: int) -> None:
+        """
+        Leave a stall of the caller's own, from ``previous_ns`` to ``now_ns``, out of the silence.
+
+        Of the time since the later of ``previous_ns`` and the last feed, one period counts.
+        """
+        if self.last_fed_ns is not None:
+            self.excuse(now_ns - max(previous_ns, self.last_fed_ns) - period_ns)
+
     def age_s(self, now_ns: int) -> float:
         """Return the time since the last feed (s), infinite before the first."""
         if self.last_fed_ns is None:

@@ -444,7 +444,7 @@ class TickClock:
             periods = round(interval / self.period_ns)
             if periods > 1:
                 self.missed += periods - 1
-            if 2 * interval > 3 * self.period_ns:
+            if timebase.late(interval, self.period_ns):
                 self.late += 1
         self.previous_ns = t_ns
         return timebase.tick_dt(t_ns, previous, self.period_ns)
@@ -729,16 +729,14 @@ class ControllerLoop:
 
         The inputs it may have left unread meanwhile are not missing: of the time since each
         was last fed within the interval, only one period counts towards its silence
-        (:meth:`guards.Watchdog.excuse`), as the simulator counts its own stalls.
+        (:meth:`guards.Watchdog.excuse_stall`), as the simulator counts its own stalls.
         """
         previous_ns, self._timer_ns = self._timer_ns, now_ns
-        if previous_ns is None or 2 * (now_ns - previous_ns) <= 3 * self.period_ns:
+        if previous_ns is None or not timebase.late(now_ns - previous_ns, self.period_ns):
             return
         self.own_stalls += 1
         for watchdog in self.watch_inputs.watchdogs.values():
-            if watchdog.last_fed_ns is not None:
-                watchdog.excuse(now_ns - max(previous_ns, watchdog.last_fed_ns)
-                                - self.period_ns)
+            watchdog.excuse_stall(previous_ns, now_ns, self.period_ns)
 
     def _reference_at(self, t_ns: int) -> np.ndarray:
         """Return y_d^(0..order) at the instant ``t_ns``: held, or the latest point moved."""

@@ -17,6 +17,11 @@ def period_ns(rate_hz: float) -> int:
     return int(round(NS_PER_S / rate_hz))
 
 
+def late(interval_ns: int, period_ns: int) -> bool:
+    """Tell whether a tick ``interval_ns`` after the last is more than half a period late."""
+    return 2 * interval_ns > 3 * period_ns
+
+
 def seconds(t_ns: int) -> float:
     """Return integer nanoseconds as float seconds, the one conversion every part uses."""
     return t_ns / NS_PER_S

@@ -235,11 +235,10 @@ class SimulationLoop:
             return False
         interval_ns = now_ns - previous_ns
         self.max_tick_interval_ns = max(self.max_tick_interval_ns, interval_ns)
-        if 2 * interval_ns <= 3 * self.period_ns:
+        if not timebase.late(interval_ns, self.period_ns):
             return False
         self.own_stalls += 1
-        silent_since_ns = max(previous_ns, self.watchdog.last_fed_ns)
-        self.watchdog.excuse(now_ns - silent_since_ns - self.period_ns)
+        self.watchdog.excuse_stall(previous_ns, now_ns, self.period_ns)
         return True
 
     def on_wall_tick(self, now_ns: int) -> None:
