@@ -204,6 +204,14 @@ class ReferenceHold:
         self._until_ns = -1
 
 
+def _polynomial(coefficients: Sequence[float], s: float) -> float:
+    """Return sum_p coefficients[p] s^p (Horner's rule, on plain floats)."""
+    total = 0.0
+    for coefficient in reversed(coefficients):
+        total = total * s + coefficient
+    return total
+
+
 class SetPointBlend:
     """
     A move of each output from its y^(0..N) to a point at rest, by instant.
@@ -270,11 +278,7 @@ class SetPointBlend:
         elapsed_ns = max(t_ns - self.start_ns, 0)
         if elapsed_ns >= self.duration_ns:
             return self._end[output] if k == 0 else 0.0
-        s = elapsed_ns / timebase.NS_PER_S
-        total = 0.0
-        for coefficient in reversed(self._terms[output][k]):
-            total = total * s + coefficient
-        return total
+        return _polynomial(self._terms[output][k], elapsed_ns / timebase.NS_PER_S)
 
     def write(self, out: np.ndarray, t_ns: int, add: bool = False) -> None:
         """Write (or ``add``) y^(0..columns - 1) of every output at ``t_ns`` into ``out``."""
@@ -290,9 +294,7 @@ class SetPointBlend:
         s = elapsed_ns / timebase.NS_PER_S
         for i, terms in enumerate(self._terms):
             for k in range(columns):
-                total = 0.0
-                for coefficient in reversed(terms[k]):
-                    total = total * s + coefficient
+                total = _polynomial(terms[k], s)
                 out[i, k] = out[i, k] + total if add else total
 
 
