@@ -100,6 +100,13 @@ def node_command(module: str, config: Path, overrides: Dict[str, str],
     return command
 
 
+def cpu_seconds(pid: int) -> float:
+    """Return the CPU time (user + system, s) a process has used, from /proc/<pid>/stat."""
+    text = Path('/proc/%d/stat' % pid).read_text()
+    fields = text[text.rindex(')') + 2:].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 class NodeProcess:
     """One node in a child process, stopped by SIGINT, then SIGTERM, then SIGKILL."""
 
@@ -115,11 +122,9 @@ class NodeProcess:
     def cpu_s(self) -> float:
         """Return the CPU time (user and system, s) the process has used so far (Linux)."""
         try:
-            fields = Path('/proc/%d/stat' % self.process.pid).read_text().rsplit(')', 1)[1]
+            return cpu_seconds(self.process.pid)
         except OSError:
             return float('nan')
-        utime, stime = fields.split()[11:13]
-        return (int(utime) + int(stime)) / os.sysconf('SC_CLK_TCK')
 
     def signal(self, signum: int) -> None:
         """Send ``signum`` if the process still runs."""

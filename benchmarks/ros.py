@@ -35,7 +35,8 @@ from typing import Dict, Iterator, List, Optional
 from adaptive_rbf_control import ros_common, timebase
 from adaptive_rbf_control.config import load_scenario
 from adaptive_rbf_control.offline import run_offline
-from adaptive_rbf_control.scenario import node_command, NODE_MODULES, NodeProcess, stop_processes
+from adaptive_rbf_control.scenario import (cpu_seconds, node_command, NODE_MODULES, NodeProcess,
+                                           stop_processes)
 import numpy as np
 import rclpy
 from rclpy.context import Context
@@ -51,18 +52,10 @@ START_TIMEOUT_S = 60.0
 _PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
-_CLOCK_TICK_S = 1.0 / os.sysconf('SC_CLK_TCK')
 
 
 class BenchmarkError(RuntimeError):
     """A benchmark run failed (a node exited, nothing arrived in time)."""
-
-
-def cpu_seconds(pid: int) -> float:
-    """Return the CPU time (user + system, s) a process has used, from /proc/<pid>/stat."""
-    text = Path('/proc/%d/stat' % pid).read_text()
-    fields = text[text.rindex(')') + 2:].split()
-    return (int(fields[11]) + int(fields[12])) * _CLOCK_TICK_S
 
 
 @contextmanager
