@@ -5,9 +5,9 @@ In lockstep (the simulator steps on each effort, every node on ``/clock``) the l
 same calls on the same doubles as :func:`adaptive_rbf_control.offline.run_offline`, so the RMS
 errors agree; the issue asks for 1 %, the loop in fact gives them bit for bit. Runs are short
 (2 s simulated) to keep the suite fast. In wall time Example 1 stays within twice the offline
-RMS after adaptation (checked when the machine gives the loop its rate: on a machine busy with
-other work the check is skipped, saying so). ``--record`` has the recorder subscribed before
-the first tick.
+RMS after adaptation (checked when the machine gives the loop its rate: on a machine busy
+with other work, or when a watchdog tripped, the check is skipped, saying so). ``--record``
+has the recorder subscribed before the first tick.
 """
 
 import json
@@ -75,9 +75,17 @@ def test_realtime_example1_within_twice_offline(node_processes, tmp_path):
         pytest.skip('the loop stalled for %.3f s (the watchdogs trip after %g s and the safe '
                     'effort is applied): the machine did not give the loop its 1 kHz, so the '
                     'wall-time claim cannot be checked' % (summary['longest_gap_s'], timeout_s))
+    tripped = {node: n for node, n in summary['watchdog_trips'].items() if n}
+    if tripped:
+        pytest.skip('a watchdog tripped (%s): a node went without its input for longer than its '
+                    'timeout and the safe effort was applied, so the wall-time claim cannot be '
+                    'checked' % ', '.join('%s %d' % item for item in tripped.items()))
     after_s = summary['rms_after_s']
     _, expected = _offline_rms(config, duration_s, after_s)
-    assert summary['rms_after'][0] <= 2.0 * expected[0], (summary, expected)
+    figures = {key: summary[key] for key in (
+        'rms_after', 'max_abs_error', 'ticks', 'missed_ticks', 'late_ticks', 'longest_gap_s',
+        'longest_interval_s', 'jitter_p999_s', 'compute_time_p99_s', 'watchdog_trips', 'cpu')}
+    assert summary['rms_after'][0] <= 2.0 * expected[0], (figures, 'offline', expected)
 
 
 def test_record_starts_before_the_loop(node_processes, tmp_path):

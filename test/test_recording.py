@@ -388,6 +388,47 @@ class Loop:
             assert publisher.wait_for_all_acked(Duration(seconds=5.0))
 
 
+class _Backlog:
+    """An executor whose ``spin_once`` delivers one queued message per call, on a fake clock."""
+
+    def __init__(self, recorder, messages: int, step_s: float, publishing: bool = False):
+        self.recorder, self.left, self.step_s, self.publishing = recorder, messages, step_s, \
+            publishing
+        self.now = 100.0
+        self.taken = 0
+
+    def spin_once(self, timeout_sec: float) -> None:
+        if self.left > 0 or self.publishing:
+            self.now += self.step_s
+            self.left -= 1
+            self.taken += 1
+            self.recorder.last_message = self.now
+        else:
+            self.now += timeout_sec
+
+
+@pytest.mark.parametrize('messages, publishing, taken', [
+    (0, False, 0), (5000, False, 5000), (10 ** 6, True, None)],
+    ids=['nothing-left', 'a-backlog-longer-than-the-quiet-time', 'a-publisher-that-goes-on'])
+def test_recorder_drains_its_backlog_after_a_stop(messages, publishing, taken):
+    """After a stop the recorder takes what is queued until DDS is quiet, bounded in time."""
+    from adaptive_rbf_control.nodes import recorder as recorder_node
+
+    class Recorder:
+        failure = None
+        last_message = 0.0
+
+    recorder = Recorder()
+    executor = _Backlog(recorder, messages, 1e-4, publishing)
+    started = executor.now
+    recorder_node.drain(executor, recorder, clock=lambda: executor.now)
+    if taken is not None:
+        assert executor.taken == taken
+        assert executor.now - started <= messages * 1e-4 + 3 * recorder_node.DRAIN_QUIET_S
+    else:
+        assert executor.now - started <= recorder_node.DRAIN_MAX_S + 1e-3
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
 def test_recorder_finishes_the_file_on_a_signal(tmp_path, ros_env, rclpy_context, signum):

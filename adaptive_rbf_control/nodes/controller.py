@@ -35,8 +35,9 @@ from trajectory_msgs.msg import JointTrajectory
 __all__ = ['ControllerNode', 'main']
 
 DIAGNOSTICS_PERIOD_S = 1.0
-# How long the final safe effort may take to be acknowledged before the node goes.
-FINAL_EFFORT_ACK_S = 0.5
+# How long the final safe effort may take to be acknowledged before the node goes (a reader
+# starved of CPU acknowledges late; the wait ends as soon as every reader has).
+FINAL_EFFORT_ACK_S = 2.0
 #: With ``use_sim_time``, how many reference messages the subscription keeps.
 REFERENCE_DEPTH = 4
 

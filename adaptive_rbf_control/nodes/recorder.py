@@ -35,8 +35,10 @@ from rclpy.node import Node
 
 DEFAULT_TOPICS = parameters.defaults(parameters.RECORDER)['topics']
 GRAPH_PERIOD_S = 0.1
-# After a stop signal, keep taking what DDS has already delivered for this long.
-DRAIN_S = 0.25
+# After a stop signal, keep taking what DDS delivers until it has been quiet this long ...
+DRAIN_QUIET_S = 0.1
+# ... or for at most this long (a publisher that goes on publishing).
+DRAIN_MAX_S = 3.0
 
 
 class _ParameterSnapshot:
@@ -119,6 +121,7 @@ class Recorder(Node):
         self._record_parameters = values['record_parameters']
         self.failure: Optional[RecordingError] = None
         self.stop_requested = False
+        self.last_message = 0.0
         self._writer = RecordingWriter(
             output, chunk_size=values['chunk_size'], chunk_duration_s=values['chunk_duration_s'],
             compression=values['compression'], fsync=values['fsync'],
@@ -155,6 +158,7 @@ class Recorder(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         if self.failure is not None:
             return
+        self.last_message = time.monotonic()
         try:
             self._writer.write(topic, data, self.get_clock().now().nanoseconds)
         except RecordingError as error:
@@ -253,6 +257,23 @@ class Recorder(Node):
             ', '.join('%s %d' % item for item in counts.items()) or 'no topics'))
 
 
+def drain(executor: EventsExecutor, recorder: Recorder, clock=time.monotonic) -> None:
+    """
+    Take what DDS delivers after a stop request until it is quiet, so no backlog is lost.
+
+    A recorder starved of CPU lags its topics by up to seconds; the messages published before
+    the stop are in its subscriptions' queues. It spins until no message came for
+    ``DRAIN_QUIET_S``, at most ``DRAIN_MAX_S`` (``clock``: the one ``last_message`` is on).
+    """
+    started = clock()
+    recorder.last_message = max(recorder.last_message, started)
+    while recorder.failure is None:
+        now = clock()
+        if now - recorder.last_message >= DRAIN_QUIET_S or now - started >= DRAIN_MAX_S:
+            return
+        executor.spin_once(timeout_sec=DRAIN_QUIET_S)
+
+
 def main(args=None) -> int:
     """Run the recorder until SIGINT or SIGTERM; return the exit status."""
     try:
@@ -276,9 +297,7 @@ def main(args=None) -> int:
         executor.add_node(recorder)
         while rclpy.ok() and not recorder.stop_requested:
             executor.spin_once(timeout_sec=0.1)
-        drain_until = time.monotonic() + DRAIN_S
-        while rclpy.ok() and recorder.failure is None and time.monotonic() < drain_until:
-            executor.spin_once(timeout_sec=0.01)
+        drain(executor, recorder)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
