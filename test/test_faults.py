@@ -655,17 +655,23 @@ EXAMPLE1 = CONFIG / 'example1_f_g_unknown.yaml'
 TRIP_BOUND_S = 3.0
 
 
+def _log_lines(log: str) -> list:
+    """Return the log's lines as (the stamp rclpy gave it, epoch s; its message)."""
+    return [(float(stamp), line)
+            for stamp, line in re.findall(r'\[(\d+\.\d+)\] \[[^]]+\]: ([^\n]*)', log)]
+
+
 def _count(log: str, pattern: str, after: float = 0.0, before: float = math.inf) -> int:
     """Count the log lines with ``pattern`` that rclpy stamped in (after, before) (epoch s)."""
-    return sum(1 for stamp, line in re.findall(r'\[(\d+\.\d+)\] \[[^]]+\]: ([^\n]*)', log)
-               if after < float(stamp) < before and re.search(pattern, line))
+    return sum(1 for stamp, line in _log_lines(log)
+               if after < stamp < before and re.search(pattern, line))
 
 
 def _logged_at(log: str, pattern: str, after: float) -> float:
     """Return the stamp (epoch s) of the first log line with ``pattern`` after ``after``."""
-    for stamp, line in re.findall(r'\[(\d+\.\d+)\] \[[^]]+\]: ([^\n]*)', log):
-        if float(stamp) > after and re.search(pattern, line):
-            return float(stamp)
+    for stamp, line in _log_lines(log):
+        if stamp > after and re.search(pattern, line):
+            return stamp
     raise AssertionError('no %r in the log after %f:\n%s' % (pattern, after, log))
 
 
@@ -869,10 +875,15 @@ def test_reference_killed_the_controller_holds_its_last_point(
     probe.spin_until(following, 'the resumption on /diagnostics', 5.0)
     log = controller.stderr()
     killed_epoch = killed_ns / 1e9
-    # Once for the outage. (A process starting on 2 loaded cores can stall past 20 ms, and the
-    # watchdog then trips for that too: seen as the new reference starts.)
-    assert _count(log, 'no valid reference for 0.02 s: holding its last point',
-                  killed_epoch - 1.0, restarted_epoch) == 1, log
+    # Once for the outage: one hold, begun after the last resumption before the kill (the
+    # outage can begin before the kill if the loaded machine stalled the reference), and no
+    # resumption until the new reference. (On 2 loaded cores a process can stall past 20 ms,
+    # and the watchdog trips for that too: seen at start-up and as the new reference starts.)
+    before = max((stamp for stamp, line in _log_lines(log)
+                  if stamp < killed_epoch and 'valid reference again' in line), default=0.0)
+    assert _count(log, 'no valid reference for 0.02 s: holding its last point', before,
+                  restarted_epoch) == 1, log
+    assert _count(log, 'valid reference again', killed_epoch, restarted_epoch) == 0, log
     assert controller.popen.poll() is None and 'Traceback' not in log, log
     print('reference killed for %.1f s: the plant within %.3f of the held point %.3f; the new '
           "reference: the law's |e| <= %.3f from the resumption, |x - y_d| <= %.3f over the "
