@@ -6,6 +6,7 @@ Readers take the bytes a ``raw=True`` subscription (or a recording) gives and re
     sample = cdr.joint_state(data)          # JointStateSample(sec, nanosec, name, position, ...)
     sample = cdr.joint_trajectory(data)     # TrajectorySample(..., points, times_from_start)
     sec, nanosec = cdr.clock(data)
+    values = cdr.float64_multi_array(data)  # a ros2_control command's data
 
 Writers keep one message's exact bytes, with writable float64 views of its arrays::
 
@@ -14,10 +15,11 @@ Writers keep one message's exact bytes, with writable float64 views of its array
     out.set_stamp(t_ns)
     publisher.publish(out.data())
 
-:class:`JointTrajectoryWriter` and :class:`ClockWriter` do the same for the reference and
-``/clock``. :func:`serialized_size` gives the exact length of a message from its bytes (the end
-of its last field) for the types in :data:`LAYOUTS`; :func:`padding_spans` where its alignment
-padding lies. Bytes that do not parse raise :class:`CdrError`, a ValueError.
+:class:`JointTrajectoryWriter`, :class:`Float64MultiArrayWriter` and :class:`ClockWriter` do
+the same for the reference, a ros2_control command and ``/clock``. :func:`serialized_size`
+gives the exact length of a message from its bytes (the end of its last field) for the types
+in :data:`LAYOUTS`; :func:`padding_spans` where its alignment padding lies. Bytes that do
+not parse raise :class:`CdrError`, a ValueError.
 """
 
 import struct
@@ -58,6 +60,12 @@ LAYOUTS: Dict[str, Tuple[Tuple[str, object], ...]] = {
     'trajectory_msgs/msg/JointTrajectory': (
         ('header', 'std_msgs/msg/Header'), ('joint_names', ('string',)),
         ('points', ('trajectory_msgs/msg/JointTrajectoryPoint',))),
+    'std_msgs/msg/MultiArrayDimension': (
+        ('label', 'string'), ('size', 'uint32'), ('stride', 'uint32')),
+    'std_msgs/msg/MultiArrayLayout': (
+        ('dim', ('std_msgs/msg/MultiArrayDimension',)), ('data_offset', 'uint32')),
+    'std_msgs/msg/Float64MultiArray': (
+        ('layout', 'std_msgs/msg/MultiArrayLayout'), ('data', ('float64',))),
     'diagnostic_msgs/msg/KeyValue': (('key', 'string'), ('value', 'string')),
     'diagnostic_msgs/msg/DiagnosticStatus': (
         ('level', 'byte'), ('name', 'string'), ('message', 'string'),
@@ -238,6 +246,26 @@ def joint_trajectory(data: bytes) -> TrajectorySample:
     except struct.error:
         raise CdrError('the message ends before its last field') from None
     return TrajectorySample(sec, nanosec, joint_names, tuple(points), tuple(times))
+
+
+def float64_multi_array(data: bytes) -> Tuple[float, ...]:
+    """
+    Return the ``data`` of a serialized ``std_msgs/Float64MultiArray`` (its layout skipped).
+
+    Raises
+    ------
+    CdrError
+        If the bytes are not the XCDR1 encoding of one.
+
+    """
+    try:
+        order = _order(data)
+        offset = _skip(('std_msgs/msg/MultiArrayDimension',), data, _HEADER_SIZE, order, None)
+        offset = _align(offset, 4) + 4  # layout.data_offset
+        values, _ = _doubles(data, offset, order)
+    except struct.error:
+        raise CdrError('the message ends before its last field') from None
+    return values
 
 
 def clock(data: bytes) -> Tuple[int, int]:
@@ -541,6 +569,33 @@ class JointTrajectoryWriter(_Writer):
     def set_points(self, samples: np.ndarray) -> None:
         """Write every point's fields from ``samples``, shape (points, joints, fields)."""
         self._flat[self._index] = samples
+
+
+class Float64MultiArrayWriter(_Writer):
+    """
+    A ``std_msgs/Float64MultiArray`` kept as its exact CDR: an empty layout and ``count`` values.
+
+    What a ros2_control forward command controller takes (JointGroupEffortController's
+    ``~/commands``): one value per joint, in its order. The message has no stamp:
+    ``set_stamp`` does nothing, so a loop writes either kind of effort message alike.
+
+    Attributes
+    ----------
+    effort : numpy.ndarray
+        A writable float64 view of ``data`` in ``buffer``, the message's bytes.
+
+    """
+
+    def __init__(self, count: int) -> None:
+        encoder = _Encoder()
+        encoder.pack('I', 4, 0)  # layout.dim: none
+        encoder.pack('I', 4, 0)  # layout.data_offset
+        offset = encoder.float64s(count)
+        super().__init__(encoder)
+        self.effort = _view(self.buffer, offset, count)
+
+    def set_stamp(self, t_ns: int) -> None:
+        """Do nothing: a Float64MultiArray carries no stamp."""
 
 
 class ClockWriter(_Writer):

@@ -28,3 +28,6 @@ TRIGGERS = ('timer', 'state')
 REFERENCE_KINDS = ('sine', 'constant', 'smooth_step')
 #: Output disturbances of the simulator (``none``: no disturbance).
 DISTURBANCE_KINDS = ('none', 'step', 'sine')
+#: How an effort goes out or comes in: this package's stamped sensor_msgs/JointState, or the
+#: std_msgs/Float64MultiArray a ros2_control JointGroupEffortController takes.
+EFFORT_INTERFACES = ('joint_state', 'float64_multi_array')

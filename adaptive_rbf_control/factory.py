@@ -31,7 +31,8 @@ from plant_sims.base import PlantModel
 from scipy import optimize
 
 __all__ = ['controller_gains', 'controller_input', 'Law', 'law_of', 'make_controller',
-           'make_reference', 'operating_point', 'register', 'REGISTRY']
+           'make_reference', 'operating_point', 'register', 'REGISTRY', 'robot_joints',
+           'robot_outputs']
 
 
 @dataclass(frozen=True)
@@ -203,6 +204,29 @@ def _make_lqr(params: dict, plant: PlantModel) -> LQRController:
     return LQRController.design(a, b, q, r, x_eq, u_eq, dt=dt, n_outputs=plant.n_outputs,
                                 output_index=plant.output_index, effort_min=low,
                                 effort_max=high)
+
+
+def robot_joints(params: Mapping, plant: PlantModel) -> Tuple[str, ...]:
+    """
+    Return the robot's names of the plant's joints: the ``joints`` parameter, or the plant's.
+
+    Raises
+    ------
+    ValueError
+        If ``joints`` does not name each of the plant's joints once.
+
+    """
+    joints = tuple(params.get('joints') or plant.joint_names)
+    if len(joints) != len(plant.joint_names) or len(set(joints)) != len(joints):
+        raise ValueError('joints must name each of the %d joints of %s (%s), once, in that '
+                         'order (got %s)' % (len(plant.joint_names), plant.name,
+                                             ', '.join(plant.joint_names), list(joints)))
+    return joints
+
+
+def robot_outputs(joints: Sequence[str], plant: PlantModel) -> Tuple[str, ...]:
+    """Return the robot's names of the plant's outputs (the joints that are outputs)."""
+    return tuple(joints[plant.joint_names.index(name)] for name in plant.output_names)
 
 
 def make_reference(params: dict, plant: PlantModel):

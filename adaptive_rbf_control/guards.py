@@ -15,7 +15,7 @@ refusals; `Status` is a node's diagnostics as plain data (the loop cores return 
 """
 
 import math
-from typing import NamedTuple, Optional, Sequence, Tuple
+from typing import Dict, NamedTuple, Optional, Sequence, Tuple
 
 from adaptive_rbf_control.timebase import NS_PER_S
 
@@ -26,31 +26,69 @@ def _finite(values: Sequence[float]) -> bool:
 
 class JointStateCheck:
     """
-    Check a ``state`` JointState: the plant's joints in order, one position and velocity each.
+    Check a ``state`` JointState and take the plant's joints from it, by name.
 
     Parameters
     ----------
     joints : sequence of str
-        The plant's joint names, in order.
+        The names of the plant's joints, in the plant's order (a robot's names, or the plant's).
+
+    Notes
+    -----
+    The message may carry the joints in any order among others, as joint_state_broadcaster's
+    ``/joint_states`` does: only the joints taken must have finite values (it publishes NaN
+    for an interface a joint lacks). Each message needs one position and one velocity per name.
 
     """
 
-    def __init__(self, joints: Sequence[str]) -> None:
-        self._joints = list(joints)
+    #: The most name orders remembered (one per publisher, in practice).
+    MAX_ORDERS = 16
 
-    def problem(self, names: Sequence[str], position: Sequence[float],
-                velocity: Sequence[float]) -> Optional[str]:
-        """Return why the message's ``name``, ``position``, ``velocity`` cannot be used."""
-        if list(names) != self._joints:
-            return 'state names %s are not the joints %s' % (list(names), self._joints)
-        count = len(self._joints)
+    def __init__(self, joints: Sequence[str]) -> None:
+        self._joints = tuple(joints)
+        self._orders: Dict[Tuple[str, ...], object] = {}
+
+    def _order(self, names: Tuple[str, ...]):
+        """Return the indices of the joints in ``names``, or why they are not all there."""
+        order = self._orders.get(names)
+        if order is None:
+            where = {name: index for index, name in reversed(list(enumerate(names)))}
+            missing = [joint for joint in self._joints if joint not in where]
+            order = ('state has no joint %s (names %s; the joints are %s)' % (
+                ', '.join(map(repr, missing)), list(names), list(self._joints)) if missing
+                else tuple(where[joint] for joint in self._joints))
+            if len(self._orders) >= self.MAX_ORDERS:
+                self._orders.clear()
+            self._orders[names] = order
+        return order
+
+    def take(self, names: Sequence[str], position: Sequence[float],
+             velocity: Sequence[float]) -> Tuple[Optional[str], Sequence[float],
+                                                 Sequence[float]]:
+        """
+        Return (None, positions, velocities) of the plant's joints in its order, or (why, (), ()).
+
+        A message that names exactly the joints, in order, is returned as it is.
+        """
+        names = tuple(names)
+        count = len(names)
         if len(position) != count or len(velocity) != count:
-            return 'state must have %d positions and %d velocities (got %d and %d)' % (
-                count, count, len(position), len(velocity))
+            return ('state must have a position and a velocity for each of its %d names (got '
+                    '%d positions and %d velocities%s)' % (
+                        count, len(position), len(velocity),
+                        '; joint_state_broadcaster publishes velocities when the hardware '
+                        'exports a velocity state interface' if not velocity else ''),
+                    (), ())
+        if names != self._joints:
+            order = self._order(names)
+            if isinstance(order, str):
+                return order, (), ()
+            position = tuple(position[i] for i in order)
+            velocity = tuple(velocity[i] for i in order)
         if not (_finite(position) and _finite(velocity)):
-            return 'state has NaN or Inf values: position %s, velocity %s' % (
-                list(position), list(velocity))
-        return None
+            return ('state has NaN or Inf values: position %s, velocity %s of %s' % (
+                list(position), list(velocity), list(self._joints)), (), ())
+        return None, position, velocity
 
 
 class EffortCheck:
@@ -111,7 +149,7 @@ class TrajectoryCheck:
         ``times_from_start`` each point's time_from_start in nanoseconds.
         """
         if list(joint_names) != self._outputs:
-            return 'reference joint_names %s are not the outputs %s' % (
+            return 'reference joint_names %s are not the outputs %s (in any order)' % (
                 list(joint_names), self._outputs)
         if not 1 <= len(points) <= self._max_points:
             return ('reference must have 1 to %d points (y_d and its derivatives at instants '
@@ -135,6 +173,23 @@ class TrajectoryCheck:
                 return 'reference point %d has NaN or Inf values: %s' % (
                     index, [list(f) for f in fields if f])
         return None
+
+    def in_order(self, joint_names: Sequence[str], points: Sequence[Sequence[Sequence[float]]]
+                 ) -> Tuple[Sequence[str], Sequence[Sequence[Sequence[float]]]]:
+        """
+        Return the joint names and points with the joints in the outputs' order.
+
+        A message that names the outputs in another order (a planner's) is reordered; any
+        other is returned as it is, for `problem` to say what is wrong.
+        """
+        names = list(joint_names)
+        if names == self._outputs or sorted(names) != sorted(self._outputs) \
+                or len(set(names)) != len(names):
+            return joint_names, points
+        order = [names.index(output) for output in self._outputs]
+        return self._outputs, tuple(
+            tuple(tuple(field[i] for i in order) if len(field) == len(order) else field
+                  for field in fields) for fields in points)
 
 
 class StampCheck:

@@ -20,6 +20,7 @@ from typing import Callable, Dict, List, Mapping, Optional, Protocol, Sequence, 
 
 from adaptive_rbf_control import cdr, factory, guards, parameters, timebase
 from adaptive_rbf_control.guards import ERROR, OK, Status, WARN
+from adaptive_rbf_control.trajectories import Trajectory
 import numpy as np
 from plant_sims import make_plant
 
@@ -601,11 +602,18 @@ class ControllerLoop:
         self.watch_inputs = InputWatch(round(values['state_timeout_s'] * timebase.NS_PER_S))
         shift = TaylorShift(plant.n_outputs)
         self.references = ReferenceHold(shift, by_instant=sim_time)
-        self._state_check = guards.JointStateCheck(plant.joint_names)
+        self.joints = factory.robot_joints(values, plant)
+        self._state_check = guards.JointStateCheck(self.joints)
         # Reference columns the law needs: y_d^(0..order) (the PID uses y_d and y_d').
         order = getattr(self.controller, 'order', 1)
-        self._reference_check = guards.TrajectoryCheck(plant.output_names, order + 1,
-                                                       MAX_REFERENCE_POINTS)
+        outputs = factory.robot_outputs(self.joints, plant)
+        self._reference_check = guards.TrajectoryCheck(outputs, order + 1, MAX_REFERENCE_POINTS)
+        # A planner's trajectory: positions at least; the derivatives are interpolated.
+        self._trajectory_check = guards.TrajectoryCheck(outputs, 1, MAX_REFERENCE_POINTS)
+        self._order = order
+        self.trajectory: Optional[Trajectory] = None  # the planner's trajectory followed
+        self._next_trajectory: Optional[Tuple[int, Sequence[int], Sequence[Fields]]] = None
+        self._trajectory_out = np.empty((plant.n_outputs, order + 1))
         self._holds = not sim_time and values['reference_loss'] == 'hold'
         self.hold = SetPointHold(plant.n_outputs, plant.relative_degree, order,
                                  round(values['hold_blend_s'] * timebase.NS_PER_S), shift)
@@ -620,7 +628,14 @@ class ControllerLoop:
 
         names = tuple(self.controller.internal_names)
         self._n_internals = len(names)
-        self.effort_out = cdr.JointStateWriter(plant.input_names, effort=plant.n_inputs)
+        if values['effort_output'] == 'float64_multi_array':
+            if self.trigger == 'state':
+                raise ValueError('effort_output float64_multi_array has no stamp, so it cannot '
+                                 'answer a state (trigger state, lockstep): use trigger timer, '
+                                 'or effort_output joint_state')
+            self.effort_out = cdr.Float64MultiArrayWriter(plant.n_inputs)
+        else:
+            self.effort_out = cdr.JointStateWriter(plant.input_names, effort=plant.n_inputs)
         self._effort = self.effort_out.effort
         loop_names = LOOP_INTERNALS + tuple(EFFORT_INTERNAL % name for name in plant.input_names)
         self.internal_names = names + loop_names
@@ -647,13 +662,17 @@ class ControllerLoop:
         """Take a ``state``; with ``trigger: state`` compute its tick, or re-send its effort."""
         stamp_ns = msg.sec * timebase.NS_PER_S + msg.nanosec
         stamps = self._stamps['state']
-        problem = (self._state_check.problem(msg.name, msg.position, msg.velocity)
-                   or stamps.problem(stamp_ns, clock_ns))
+        problem, position, velocity = self._state_check.take(msg.name, msg.position,
+                                                             msg.velocity)
+        if problem is None:
+            problem = stamps.problem(stamp_ns, clock_ns)
         if problem is not None:
             self.refuse('state', problem, now_ns)
             return
         stamps.accept(stamp_ns)
         self._fed('state', now_ns)
+        if position is not msg.position:
+            msg = msg._replace(name=self.joints, position=position, velocity=velocity)
         self.state = msg
         self.state_ns = stamp_ns
         if self.sim_time and self.references.drop_before(stamp_ns):
@@ -663,7 +682,8 @@ class ControllerLoop:
         if stamp_ns == self.computed_ns:
             # The simulator is still waiting for this stamp's effort: send it again.
             self._outputs.publish_effort()
-        elif self.sim_time or self.references.point is not None or self.hold.armed:
+        elif (self.sim_time or self.references.point is not None or self.hold.armed
+              or self.trajectory is not None or self._next_trajectory is not None):
             self._compute_on_state(now_ns)
 
     def on_reference(self, msg: cdr.TrajectorySample, clock_ns: int, now_ns: int) -> None:
@@ -671,7 +691,12 @@ class ControllerLoop:
         offsets = msg.times_from_start
         stamp_ns = msg.sec * timebase.NS_PER_S + msg.nanosec
         stamps = self._stamps['reference']
-        problem = self._reference_check.problem(msg.joint_names, msg.points, offsets)
+        check = self._reference_check
+        joint_names, points = check.in_order(msg.joint_names, msg.points)
+        if self._sparse(offsets):
+            self._take_trajectory(stamp_ns, joint_names, points, offsets, clock_ns, now_ns)
+            return
+        problem = check.problem(joint_names, points, offsets)
         if problem is None:
             last_ns = stamp_ns + offsets[-1]
             problem = stamps.problem(last_ns, clock_ns)
@@ -680,22 +705,84 @@ class ControllerLoop:
             return
         stamps.accept(last_ns)
         self._fed('reference', now_ns)
-        first_ns = self.references.add(stamp_ns, offsets, msg.points)
+        self.trajectory = self._next_trajectory = None  # a stream of samples takes over
+        first_ns = self.references.add(stamp_ns, offsets, points)
         if (self.trigger != 'state' or self.state is None
                 or self.state_ns == self.computed_ns):
             return
         if self.sim_time or first_ns >= self.state_ns:
             self._compute_on_state(now_ns)
 
+    def _sparse(self, offsets: Sequence[int]) -> bool:
+        """
+        Tell whether a reference is a planner's trajectory, not a stream of samples.
+
+        Samples (the reference node's) are a period apart or closer, the first at the stamp;
+        a trajectory has a point further than a period from the one before (or the stamp).
+        """
+        period_ns = self.period_ns
+        if offsets[0] > period_ns:
+            return True
+        return any(later - earlier > period_ns for earlier, later in zip(offsets, offsets[1:]))
+
+    def _take_trajectory(self, stamp_ns: int, joint_names: Sequence[str],
+                         points: Sequence[Fields], offsets: Sequence[int], clock_ns: int,
+                         now_ns: int) -> None:
+        """
+        Take a planner's trajectory: it replaces the one followed from its start time.
+
+        A zero stamp means now (as joint_trajectory_controller reads it); a later one is
+        waited for, following what was followed until then.
+        """
+        problem = self._trajectory_check.problem(joint_names, points, offsets)
+        if problem is not None:
+            self.refuse('reference', problem, now_ns)
+            return
+        self._fed('reference', now_ns)
+        self._next_trajectory = (clock_ns if stamp_ns == 0 else stamp_ns, offsets, points)
+
+    def _following(self, t_ns: int) -> np.ndarray:
+        """Return y_d^(0..order) at ``t_ns`` of the trajectory followed, or of the samples."""
+        pending = self._next_trajectory
+        if pending is not None:
+            start_ns = pending[0]
+            followed = self.trajectory is not None or self.references.point is not None
+            if t_ns >= start_ns or not followed:
+                # From the reference followed until now, else from where the plant is.
+                if followed:
+                    now = self._followed_now(t_ns)
+                    before = tuple(now[:, k].copy() for k in range(min(3, now.shape[1])))
+                else:
+                    before = self._plant_fields()
+                try:
+                    self.trajectory = Trajectory(start_ns, pending[1], pending[2], before,
+                                                 self._order)
+                except ValueError as error:
+                    self._log_refusal('reference trajectory refused: %s' % error, t_ns)
+                self._next_trajectory = None
+        return self._followed_now(t_ns)
+
+    def _followed_now(self, t_ns: int) -> np.ndarray:
+        if self.trajectory is not None:
+            return self.trajectory.sample(t_ns, self._trajectory_out)
+        return self.references.moved_to(t_ns)
+
+    def _plant_fields(self) -> Tuple[np.ndarray, ...]:
+        """Return the plant's outputs and their derivatives now: (y, y', y'' if measured)."""
+        m = self.plant.n_outputs
+        coordinates = self._plant_coordinates()
+        degree = min(3, len(coordinates) // m)
+        return tuple(np.array(coordinates[k * m:(k + 1) * m], dtype=float)
+                     for k in range(degree))
+
     def _compute_on_state(self, now_ns: int) -> None:
         """Compute the latest state's tick (trigger state), if its reference is in."""
         started_ns, started_cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
         t_ns = self.state_ns
-        if self.sim_time:
-            reference = self.references.held.get(t_ns)
-            if reference is None:
+        reference = self.references.held.get(t_ns) if self.sim_time else None
+        if reference is None:
+            if self.sim_time and self.trajectory is None and self._next_trajectory is None:
                 return
-        else:
             reference = self._reference_at(t_ns)
         dt = self.clock.tick(t_ns)
         self._compute(timebase.seconds(t_ns), dt, reference, started_ns, started_cpu_ns,
@@ -711,10 +798,14 @@ class ControllerLoop:
         started_ns, started_cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
         if not self.sim_time:
             self._own_stall(now_ns)
+        following = self.trajectory is not None or self._next_trajectory is not None
+        if following:
+            self._fed('reference', now_ns)  # a trajectory is valid to its end, and held after
         if self.watch(now_ns):
             return
         references = self.references
-        if self.state is None or (references.point is None and not self.hold.armed):
+        if self.state is None or (references.point is None and not self.hold.armed
+                                  and not following):
             return
         if self._first_tick_ns is None:
             self._first_tick_ns = tick_ns
@@ -745,7 +836,7 @@ class ControllerLoop:
         hold = self.hold
         if hold.armed:
             return hold.reference(t_ns, self._plant_coordinates)
-        reference = self.references.moved_to(t_ns)
+        reference = self._following(t_ns)
         if hold.rejoining:
             hold.rejoin(reference, t_ns)
         return reference
@@ -873,6 +964,7 @@ class ControllerLoop:
         self._stamps[topic].restart()
         if topic == 'reference':
             self.references.clear()
+            self.trajectory = self._next_trajectory = None
         else:
             self.hold.restart()
         if not holds:

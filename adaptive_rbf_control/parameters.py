@@ -16,8 +16,9 @@ import math
 from typing import Any, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
 from adaptive_rbf_control.choices import (
-    ADAPTIVE_LAWS, ANTI_WINDUP, DISTURBANCE_KINDS, LAWS, PROJECTIONS, REFERENCE_KINDS,
-    REFERENCE_LOSSES, ROBUST_MODIFICATIONS, SAFE_EFFORTS, SLIDING_SWITCHES, TRIGGERS)
+    ADAPTIVE_LAWS, ANTI_WINDUP, DISTURBANCE_KINDS, EFFORT_INTERFACES, LAWS, PROJECTIONS,
+    REFERENCE_KINDS, REFERENCE_LOSSES, ROBUST_MODIFICATIONS, SAFE_EFFORTS, SLIDING_SWITCHES,
+    TRIGGERS)
 from adaptive_rbf_control.timebase import NS_PER_S, period_ns
 
 Value = Union[bool, int, float, str, Sequence[float], Sequence[int], Sequence[str]]
@@ -226,6 +227,12 @@ def _realtime(priority: int, advice: str) -> tuple:
 #: meaning and default priority (:mod:`adaptive_rbf_control.realtime`).
 REALTIME = _realtime(50, "50, controller_manager's default")
 
+#: The robot's names of the plant's joints (controller and reference).
+JOINTS = _p('joints', [], "the robot's names of the joints the law controls, in the plant's "
+            'joint order (state may carry them in any order among others, as '
+            "joint_state_broadcaster's /joint_states does; a reference names them in any "
+            "order); empty: the plant's own names", read_only=True, element='string')
+
 CONTROLLER = (
     _p('law', 'theorem2', 'control law: theorem1 (f unknown, g known), theorem2 (f and g '
        'unknown), theorem3 (MIMO, g known), pid or lqr', read_only=True, choices=LAWS),
@@ -318,6 +325,12 @@ CONTROLLER = (
        "and in lockstep it must cover the simulator's /clock period plus the reference's "
        'look_ahead_s (the clock stands at the last /clock)',
        read_only=True, **POSITIVE, high=3600.0),
+    JOINTS,
+    _p('effort_output', 'joint_state', 'what effort carries: joint_state (sensor_msgs/'
+       'JointState stamped with its state, the inputs by name) or float64_multi_array '
+       '(std_msgs/Float64MultiArray, one value per input in order, as a ros2_control '
+       'JointGroupEffortController takes on ~/commands; trigger timer only: it has no stamp)',
+       read_only=True, choices=EFFORT_INTERFACES),
 ) + REALTIME
 
 REFERENCE = (
@@ -335,10 +348,12 @@ REFERENCE = (
        "at least one); must be at least the simulator's /clock period (1/clock_rate_hz), and "
        "the two together within the controller's stamp_tolerance_s",
        read_only=True, **POSITIVE, high=1.0),
-    _p('start_with_loop', True, 'wall time: publish y_d(0) until the first message on effort '
-       '(the loop closing: the plant starts on that effort) and count t from it (true), or '
-       'count t from the first subscriber of reference (false: for a reference that drives '
-       'something else); ignored with use_sim_time', read_only=True),
+    _p('start_with_loop', True, 'wall time: publish y_d(0) until the first message on '
+       'controller/internals (the loop closing: the first tick; published whatever effort_output '
+       'is) and count t from it (true), or count t from the first subscriber of reference '
+       '(false: for a reference that drives something else); ignored with use_sim_time',
+       read_only=True),
+    JOINTS,
     _p('amplitude', [1.0], 'sine amplitude, one per output (output unit)'),
     _p('frequency_hz', [1.0], 'sine frequency (Hz), one per output', **NON_NEGATIVE),
     _p('phase', [0.0], 'sine phase (rad), one per output'),
@@ -384,6 +399,14 @@ SIMULATOR = (
        'stall', read_only=True, **POSITIVE, high=60.0, relation=AtLeastPeriods('rate_hz')),
     _p('safe_effort', 'zero', 'effort integrated after effort_timeout_s: zero, or hold (the '
        'last effort received, kept)', read_only=True, choices=SAFE_EFFORTS),
+    _p('published_joints', [], "the joints of state, in order: the plant's and any others "
+       "(published at 0), as a robot's joint_state_broadcaster publishes them (effort: the "
+       "applied input i on the plant's joint i); empty: the plant's joints", read_only=True,
+       element='string'),
+    _p('command_interface', 'joint_state', 'what effort carries: joint_state (stamped, the '
+       'inputs by name) or float64_multi_array (one value per input in order, unstamped, as '
+       'a ros2_control JointGroupEffortController takes; wall time only)', read_only=True,
+       choices=EFFORT_INTERFACES),
 ) + REALTIME
 
 SCENARIO = (

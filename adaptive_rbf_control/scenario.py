@@ -449,7 +449,7 @@ class ScenarioRun:
             return watcher.internals_sub.get_publisher_count() > 0
 
         if self.realtime:
-            # The reference comes last; it holds y_d(0) until the first effort closes the loop.
+            # The reference comes last; it holds y_d(0) until the first tick closes the loop.
             self._start('controller', commands['controller'])
             self._start(simulator, commands[simulator])
             self._spin_until(lambda: controller_ready() and watcher.subscribed(
@@ -568,6 +568,12 @@ def main(argv: Optional[List[str]] = None) -> int:
         duration = scenario.scenario['duration_s'] if args.duration is None else args.duration
         if not duration > 0:
             raise ConfigError('--duration must be > 0 s (got %g)' % duration)
+        if not args.realtime and 'float64_multi_array' in (
+                scenario.controller.get('effort_output'),
+                scenario.simulator.get('command_interface')):
+            raise ConfigError('%s runs in wall time only: its effort is a Float64MultiArray, '
+                              'which has no stamp to step a lockstep loop by; add --realtime'
+                              % config)
         run = ScenarioRun(scenario, config, duration, args.realtime, args.record,
                           realtime_options(args))
     except ConfigError as error:

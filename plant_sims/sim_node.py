@@ -5,10 +5,13 @@ Run one on a scenario file, or with no arguments (the plant's default start)::
 
     ros2 run adaptive_rbf_control siso_sim --ros-args --params-file config/<scenario>.yaml
 
-Publishes ``state`` (sensor_msgs/JointState: the plant's joints, effort = the effort applied,
-stamped with the simulation time of the sample), in lockstep ``/clock`` (every few steps:
-``clock_rate_hz``) and ``/diagnostics`` at 1 Hz and on watchdog events; subscribes ``effort``
-(sensor_msgs/JointState, effort = u). What it decides is :mod:`plant_sims.simulation`.
+Publishes ``state`` (sensor_msgs/JointState: the plant's joints, or ``published_joints`` as a
+robot's joint_state_broadcaster would, effort = the effort applied, stamped with the simulation
+time of the sample), in lockstep ``/clock`` (every few steps: ``clock_rate_hz``) and
+``/diagnostics`` at 1 Hz and on watchdog events; subscribes ``effort`` (sensor_msgs/JointState,
+effort = u; or with ``command_interface:=float64_multi_array`` std_msgs/Float64MultiArray, as a
+ros2_control JointGroupEffortController takes). What it decides is
+:mod:`plant_sims.simulation`.
 """
 
 import sys
@@ -22,6 +25,7 @@ from plant_sims.simulation import SimulationLoop
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 #: Simulator executables and their plants.
 SIMULATORS = {'siso_sim': 'benchmark', 'mems_sim': 'mems', 'two_link_sim': 'two_link'}
@@ -66,8 +70,11 @@ class SimulatorNode(Node):
         self._state_pub = self.create_publisher(JointState, 'state', ros_common.PUBLISHER_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # Raw: read from the bytes (cdr), cheaper on the critical path than a message object.
-        self.create_subscription(JointState, 'effort', self._on_effort, ros_common.LATEST_QOS,
-                                 raw=True)
+        if loop.command_interface == 'float64_multi_array':
+            effort = (Float64MultiArray, self._decoded(cdr.float64_multi_array, loop.on_command))
+        else:
+            effort = (JointState, self._decoded(cdr.joint_state, loop.on_effort))
+        self.create_subscription(effort[0], 'effort', effort[1], ros_common.LATEST_QOS, raw=True)
         steady = ros_common.steady_clock()
         self.create_timer(DIAGNOSTICS_PERIOD_S, self.report, clock=steady)
         if loop.lockstep:
@@ -102,13 +109,16 @@ class SimulatorNode(Node):
             self._loop.plant.name, self.get_clock().now().to_msg()))
 
     # ------------------------------------------------------------------ callbacks
-    def _on_effort(self, data: bytes) -> None:
-        try:
-            msg = cdr.joint_state(data)
-        except cdr.CdrError as error:
-            self._loop.refuse(str(error), time.monotonic_ns())
-            return
-        self._loop.on_effort(msg, time.monotonic_ns())
+    def _decoded(self, read, take):
+        """Return the callback of ``effort``: ``take`` what ``read`` decodes, or refuse it."""
+        def on_effort(data: bytes) -> None:
+            try:
+                msg = read(data)
+            except cdr.CdrError as error:
+                self._loop.refuse(str(error), time.monotonic_ns())
+                return
+            take(msg, time.monotonic_ns())
+        return on_effort
 
     def _watch(self) -> None:
         self._loop.watch(time.monotonic_ns(), self._state_pub.get_subscription_count())

@@ -98,9 +98,27 @@ class SimulationLoop:
         self.last_rejection = ''
         self._refusal_log = guards.Throttle(_ns(REFUSAL_LOG_PERIOD_S))
         self.safe_periods = 0
-        n_joints = len(plant.joint_names)
-        self.state_out = cdr.JointStateWriter(plant.joint_names, position=n_joints,
-                                              velocity=n_joints, effort=plant.n_inputs)
+        self.command_interface = values['command_interface']
+        if self.command_interface == 'float64_multi_array' and self.lockstep:
+            raise ValueError('command_interface float64_multi_array has no stamp, so it cannot '
+                             'answer a step (lockstep): use lockstep false, or command_interface '
+                             'joint_state')
+        published = tuple(values['published_joints']) or plant.joint_names
+        missing = [joint for joint in plant.joint_names if joint not in published]
+        if missing or len(set(published)) != len(published):
+            raise ValueError('published_joints must name each joint of %s (%s) once, among '
+                             'any others (got %s)' % (plant.name, ', '.join(plant.joint_names),
+                                                      list(published)))
+        if published == plant.joint_names:
+            self._slots = self._input_slots = slice(None)
+            self.state_out = cdr.JointStateWriter(published, position=len(published),
+                                                  velocity=len(published),
+                                                  effort=plant.n_inputs)
+        else:
+            # As joint_state_broadcaster: one effort per joint; input i on the plant's joint i.
+            self._slots = [published.index(joint) for joint in plant.joint_names]
+            self._input_slots = self._slots[:plant.n_inputs]
+            self.state_out = cdr.JointStateWriter(published, *(len(published),) * 3)
         self._position, self._velocity, self._applied = self.state_out.views
         self.latest = np.zeros(plant.n_inputs)  # wall time: the effort applied next
         self._latest_ns = -1  # stamp of the state the latest effort was computed from
@@ -129,8 +147,8 @@ class SimulationLoop:
 
     def _publish_state(self, stamp_ns: int, now_ns: int) -> None:
         position, velocity = self.simulator.joint_state()
-        self._position[:] = position
-        self._velocity[:] = velocity
+        self._position[self._slots] = position
+        self._velocity[self._slots] = velocity
         # Stamps never go back (receivers refuse that): the instant of t_0 lies half a period
         # before the first tick that integrates, which can precede the last state at rest.
         stamp_ns = max(stamp_ns, self._stamp_ns)
@@ -183,14 +201,32 @@ class SimulationLoop:
             effort = self._effort_of(msg, now_ns)
             if effort is None or not self._advance(effort):
                 return
-            self._applied[:] = effort
+            self._applied[self._input_slots] = effort
             self._publish_step(now_ns)
             return
         effort = self._effort_of(msg, now_ns)
         if effort is None:
             return
+        self._take(effort, msg.sec * timebase.NS_PER_S + msg.nanosec, now_ns)
+
+    def on_command(self, values, now_ns: int) -> None:
+        """
+        Wall time: take a ``float64_multi_array`` command, one effort per input in order.
+
+        It has no stamp: it is taken as the answer to the latest state published (a
+        ros2_control hardware loop applies the latest command it has, so does this).
+        """
+        if self.failed:
+            return
+        effort = self._effort_of(cdr.JointStateSample(0, 0, self.plant.input_names, (), (),
+                                                      values), now_ns)
+        if effort is not None:
+            self._take(effort, self._published_ns, now_ns)
+
+    def _take(self, effort: np.ndarray, stamp_ns: int, now_ns: int) -> None:
+        """Wall time: the effort computed from the state stamped ``stamp_ns`` is the latest."""
         self.latest[:] = effort
-        self._latest_ns = msg.sec * timebase.NS_PER_S + msg.nanosec
+        self._latest_ns = stamp_ns
         self._have_effort = True
         if self._waiting and self._latest_ns == self._published_ns:
             self._waiting = False
@@ -285,7 +321,7 @@ class SimulationLoop:
         self.periods += max(behind, 0)
         if self.watchdog.tripped:
             self.safe_periods += max(behind, 0)
-        self._applied[:] = self.latest
+        self._applied[self._input_slots] = self.latest
         # Stamp the instant the state is of (t_k), not the moment it is sent.
         stamp_ns -= now_ns - (self._start_ns + self.simulator.t_ns)
         self._publish_state(stamp_ns, now_ns)

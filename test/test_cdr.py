@@ -265,6 +265,28 @@ def test_clock_writer_is_exact(t_ns):
     assert cdr.clock(writer.data()) == divmod(t_ns, NS_PER_S)
 
 
+@given(data=doubles)
+def test_float64_multi_array_writer_is_exact(data):
+    """A ros2_control command: the writer's bytes are rclpy's, and read back by the reader."""
+    from std_msgs.msg import Float64MultiArray
+    writer = cdr.Float64MultiArrayWriter(len(data))
+    writer.effort[:] = data
+    writer.set_stamp(123)  # no stamp: nothing changes
+    assert_exact(writer.data(), Float64MultiArray(data=data))
+    assert same(cdr.float64_multi_array(writer.data()), data)
+
+
+@given(labels=st.lists(text, max_size=3), data=doubles)
+def test_float64_multi_array_read_with_a_layout(labels, data):
+    """Whatever layout a sender gives (a script's ``ros2 topic pub``), the data is read."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+    layout = MultiArrayLayout(dim=[MultiArrayDimension(label=label, size=len(data),
+                                                       stride=len(data)) for label in labels],
+                              data_offset=len(labels))
+    message = Float64MultiArray(layout=layout, data=data)
+    assert same(cdr.float64_multi_array(serialize_message(message)), data)
+
+
 @pytest.mark.parametrize('t_ns', [-2 ** 31 * NS_PER_S - 1, 2 ** 31 * NS_PER_S])
 @pytest.mark.parametrize('writer', [cdr.ClockWriter(), cdr.JointStateWriter(['x'], 1)])
 def test_a_stamp_beyond_int32_seconds_is_refused(writer, t_ns):

@@ -167,13 +167,28 @@ def test_sigma_modification_keeps_the_weights_bounded_under_a_persistent_disturb
         assert result.effort.max() <= limits['effort_max'][0]
 
 
+@pytest.mark.parametrize('names, position, velocity', [
+    (('q1', 'q2'), (1.0, 2.0), (3.0, 4.0)),
+    (('q2', 'q1'), (2.0, 1.0), (4.0, 3.0)),
+    (('gripper', 'q2', 'wrist', 'q1'), (math.nan, 2.0, 9.0, 1.0), (math.nan, 4.0, 9.0, 3.0)),
+], ids=['in-order', 'shuffled', 'among-others-with-nan'])
+def test_state_joints_are_taken_by_name(names, position, velocity):
+    """The plant's joints in any order among others: the same positions and velocities."""
+    check = guards.JointStateCheck(('q1', 'q2'))
+    for _ in range(2):  # the second time, from the remembered order
+        problem, taken_position, taken_velocity = check.take(names, position, velocity)
+        assert problem is None
+        assert list(taken_position) == [1.0, 2.0] and list(taken_velocity) == [3.0, 4.0]
+
+
 def test_guards_say_what_is_wrong():
     """Each check names the fault and what is expected; a valid message gives None."""
     state = guards.JointStateCheck(('x',))
-    assert state.problem(['x'], [0.5], [0.0]) is None
-    assert 'are not the joints' in state.problem(['y'], [0.5], [0.0])
-    assert 'must have 1 positions' in state.problem(['x'], [], [0.0])
-    assert 'NaN or Inf' in state.problem(['x'], [math.nan], [0.0])
+    assert state.take(['x'], [0.5], [0.0]) == (None, [0.5], [0.0])
+    assert "no joint 'x'" in state.take(['y'], [0.5], [0.0])[0]
+    assert 'a position and a velocity for each' in state.take(['x'], [], [0.0])[0]
+    assert 'exports a velocity state interface' in state.take(['x'], [0.5], [])[0]
+    assert 'NaN or Inf' in state.take(['x'], [math.nan], [0.0])[0]
     effort = guards.EffortCheck(('u',))
     assert effort.problem(['u'], [1.0]) is None
     assert 'not the inputs' in effort.problem(['v'], [1.0])

@@ -50,8 +50,11 @@ def test_share_layout(install):
     marker = share / 'ament_index' / 'resource_index' / 'packages' / PACKAGE
     assert marker.is_file()
     assert (share / PACKAGE / 'package.xml').is_file()
-    configs = sorted(p.name for p in (share / PACKAGE / 'config').glob('*.yaml'))
-    assert configs == sorted(p.name for p in (ROOT / 'config').glob('*.yaml'))
+    installed = share / PACKAGE / 'config'
+    configs = sorted(str(p.relative_to(installed)) for p in installed.rglob('*.yaml'))
+    assert configs == sorted(str(p.relative_to(ROOT / 'config'))
+                             for p in (ROOT / 'config').rglob('*.yaml'))
+    assert 'ros2_control/two_link.yaml' in configs
     launches = sorted(p.name for p in (share / PACKAGE / 'launch').glob('*.launch.py'))
     assert launches == sorted(p.name for p in (ROOT / 'launch').glob('*.launch.py'))
 

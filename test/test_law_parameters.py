@@ -56,7 +56,8 @@ def test_each_laws_controller_lists_its_own_parameters_only(node_processes, rclp
         assert listed - RCLPY == own, (law, process.stderr())
         if law == 'theorem2':
             assert not listed & BASELINES
-            assert (len(listed - RCLPY) == 30 + len(parameters.REALTIME)
+            # Its 30, the robot interface's 2 (joints, effort_output), the real-time options.
+            assert (len(listed - RCLPY) == 30 + 2 + len(parameters.REALTIME)
                     < len(parameters.CONTROLLER))
     for process in processes.values():
         assert process.stop() == 0, process.stderr()

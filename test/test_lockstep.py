@@ -10,7 +10,6 @@ with other work, or when a watchdog tripped, the check is skipped, saying so). `
 has the recorder subscribed before the first tick.
 """
 
-import json
 from pathlib import Path
 import struct
 
@@ -18,25 +17,13 @@ from adaptive_rbf_control import metrics
 from adaptive_rbf_control.config import load_scenario
 from adaptive_rbf_control.offline import run_offline
 import pytest
+from scenario_runs import figures, run, unjudgeable
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((ROOT / 'config').glob('*.yaml'))
 DURATION_S = 2.0
-RUNNER = ('-m', 'adaptive_rbf_control.scenario')
-# Wall time: more missed ticks than this fraction means other work starves the loop.
-OVERLOADED = 0.01
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-
-def _run(node_processes, tmp_path, config, *options, timeout_s=180.0) -> dict:
-    summary = tmp_path / 'summary.json'
-    runner = node_processes('scenario', *RUNNER, str(config), *options,
-                            '--summary-json', str(summary))
-    status = runner.wait(timeout_s)
-    assert status == 0, 'scenario exited with %d:\n%s' % (status, runner.stderr())
-    assert 'Traceback' not in runner.stderr(), runner.stderr()
-    return json.loads(summary.read_text())
 
 
 def _offline_rms(config, duration_s, after_s=None):
@@ -48,7 +35,7 @@ def _offline_rms(config, duration_s, after_s=None):
 @pytest.mark.parametrize('config', CONFIGS, ids=[path.stem for path in CONFIGS])
 def test_lockstep_matches_offline(config, node_processes, tmp_path):
     """The lockstep loop over DDS gives the offline RMS error (within 1 %; in fact equal)."""
-    summary = _run(node_processes, tmp_path, config, '--duration', str(DURATION_S))
+    summary = run(node_processes, tmp_path, config, '--duration', str(DURATION_S))
     result, expected = _offline_rms(config, DURATION_S)
     assert summary['mode'] == 'lockstep'
     assert summary['ticks'] == len(result.t) and summary['lost_ticks'] == 0
@@ -63,29 +50,16 @@ def test_realtime_example1_within_twice_offline(node_processes, tmp_path):
     """In wall time at 1 kHz, Example 1's RMS after adaptation is within 2x of offline."""
     config = ROOT / 'config' / 'example1_f_unknown.yaml'
     duration_s = 5.0
-    summary = _run(node_processes, tmp_path, config, '--realtime', '--duration',
-                   str(duration_s))
+    summary = run(node_processes, tmp_path, config, '--realtime', '--duration',
+                  str(duration_s))
     assert summary['mode'] == 'realtime' and summary['ticks'] > 0.5 * duration_s * 1000
-    if summary['missed_ticks'] > OVERLOADED * summary['ticks']:
-        pytest.skip('the controller missed %d of %d ticks: the machine does not give the '
-                    'loop its 1 kHz now, so the wall-time claim cannot be checked' % (
-                        summary['missed_ticks'], summary['ticks']))
-    timeout_s = load_scenario(config).controller['state_timeout_s']
-    if summary['longest_gap_s'] >= timeout_s:
-        pytest.skip('the loop stalled for %.3f s (the watchdogs trip after %g s and the safe '
-                    'effort is applied): the machine did not give the loop its 1 kHz, so the '
-                    'wall-time claim cannot be checked' % (summary['longest_gap_s'], timeout_s))
-    tripped = {node: n for node, n in summary['watchdog_trips'].items() if n}
-    if tripped:
-        pytest.skip('a watchdog tripped (%s): a node went without its input for longer than its '
-                    'timeout and the safe effort was applied, so the wall-time claim cannot be '
-                    'checked' % ', '.join('%s %d' % item for item in tripped.items()))
+    reason = unjudgeable(summary, config)
+    if reason:
+        pytest.skip(reason)
     after_s = summary['rms_after_s']
     _, expected = _offline_rms(config, duration_s, after_s)
-    figures = {key: summary[key] for key in (
-        'rms_after', 'max_abs_error', 'ticks', 'missed_ticks', 'late_ticks', 'longest_gap_s',
-        'longest_interval_s', 'jitter_p999_s', 'compute_time_p99_s', 'watchdog_trips', 'cpu')}
-    assert summary['rms_after'][0] <= 2.0 * expected[0], (figures, 'offline', expected)
+    assert summary['rms_after'][0] <= 2.0 * expected[0], (figures(summary), 'offline',
+                                                          expected)
 
 
 def test_record_starts_before_the_loop(node_processes, tmp_path):
@@ -93,8 +67,8 @@ def test_record_starts_before_the_loop(node_processes, tmp_path):
     from mcap.reader import make_reader
     config = ROOT / 'config' / 'example1_f_unknown.yaml'
     recording = tmp_path / 'run.mcap'
-    summary = _run(node_processes, tmp_path, config, '--duration', '1.0', '--record',
-                   str(recording))
+    summary = run(node_processes, tmp_path, config, '--duration', '1.0', '--record',
+                  str(recording))
     stamps = {}
     with open(recording, 'rb') as stream:
         for _, channel, message in make_reader(stream).iter_messages(

@@ -386,7 +386,7 @@ def test_a_refused_tick_sends_the_safe_effort_and_counts():
 
 
 @pytest.mark.parametrize('message, problem', [
-    (state(0, names=('y',)), "state names ['y'] are not the joints ['x']"),
+    (state(0, names=('y',)), "state has no joint 'x' (names ['y']; the joints are ['x'])"),
     (state(0, x=math.nan), 'NaN'),
     (state(NS_PER_S), 'ahead of the clock')])
 def test_refused_states_are_counted_logged_once_a_second_and_dropped(message, problem):
@@ -778,3 +778,139 @@ def test_a_state_missing_while_the_loop_runs_still_trips_after_the_timeout():
         ticks += 1
         loop.on_timer(t_ns, t_ns)
     assert ticks == TIMEOUT_NS // PERIOD_NS
+
+
+# ------------------------------------------------------------- a robot's topics and trajectories
+class References(Spy):
+    """A Spy that keeps the reference of each step, y_d^(0..order)."""
+
+    def __init__(self, controller):
+        super().__init__(controller)
+        self.references = []
+
+    def step(self, t, dt, x, reference):
+        self.references.append(np.array(reference))
+        return self._controller.step(t, dt, x, reference)
+
+
+def waypoints(stamp_ns, times_s, positions, velocities=None, names=('x',)):
+    """Return a planner's JointTrajectory: points far apart (positions, velocities optional)."""
+    sec, nanosec = divmod(stamp_ns, NS_PER_S)
+    points = tuple(((y,), () if velocities is None else (velocities[k],), (), ())
+                   for k, y in enumerate(positions))
+    return cdr.TrajectorySample(sec, nanosec, names, points,
+                                tuple(round(t * NS_PER_S) for t in times_s))
+
+
+def run_trajectory(loop, out, message, ticks, received_ns=0, x=0.1):
+    """Feed ``message`` at ``received_ns``, then states and timer ticks from there."""
+    loop.on_state(state(received_ns, x=x), received_ns, received_ns)
+    loop.on_reference(message, received_ns, received_ns)
+    t_ns = received_ns
+    for _ in range(ticks):
+        loop.on_state(state(t_ns, x=x), t_ns, t_ns)
+        loop.on_timer(t_ns, t_ns)
+        t_ns += PERIOD_NS
+    return t_ns
+
+
+def test_a_planners_waypoints_are_followed_as_jtc_interpolates_them():
+    """Points 0.2 s apart: each tick's y_d is the cubic of the points, from the plant's state."""
+    from adaptive_rbf_control.trajectories import Trajectory
+    loop, out = make_loop()
+    loop.controller = spy = References(loop.controller)
+    message = waypoints(0, [0.2, 0.4], [0.5, 0.3], [0.0, 0.0])
+    run_trajectory(loop, out, message, 500)
+    expected = Trajectory(0, [200_000_000, 400_000_000], list(message.points),
+                          ((0.1,), (0.0,)), 2)
+    sample = np.empty((1, 3))
+    for k, got in enumerate(spy.references):
+        np.testing.assert_allclose(got, expected.sample(k * PERIOD_NS, sample), atol=1e-12)
+    assert spy.references[200][0, 0] == pytest.approx(0.5)  # through the waypoints
+    assert spy.references[-1][0].tolist() == [0.3, 0.0, 0.0]  # the last point held
+    # Valid to its end and after: no reference timeout while it runs, though no message came.
+    assert loop.watch_inputs.watchdogs['reference'].episodes == 0
+    assert not any('no valid reference' in text for _, text in out.logs)
+
+
+def test_a_zero_stamp_starts_now_and_a_later_one_waits():
+    loop, out = make_loop()
+    loop.controller = spy = References(loop.controller)
+    start_ns = 50 * PERIOD_NS
+    run_trajectory(loop, out, waypoints(0, [0.1], [0.5]), 10, received_ns=start_ns)
+    assert spy.references[0][0, 0] == pytest.approx(0.1)  # from where the plant is, now
+    loop, out = make_loop()
+    loop.controller = spy = References(loop.controller)
+    run_trajectory(loop, out, waypoints(start_ns, [0.1], [0.5]), 60)
+    held = [r[0, 0] for r in spy.references[:50]]
+    assert held == pytest.approx([0.1] * 50)  # the plant's state held until the start
+    assert spy.references[50][0, 0] == pytest.approx(0.1)
+    assert spy.references[59][0, 0] > 0.1
+
+
+def test_a_replacement_trajectory_starts_from_the_one_it_replaces():
+    """Mid-way: y_d and y_d' continuous at the switch, then the new points."""
+    loop, out = make_loop()
+    loop.controller = spy = References(loop.controller)
+    t_ns = run_trajectory(loop, out, waypoints(0, [0.2], [0.5], [0.0]), 100)
+    before = spy.references[-1]
+    run_trajectory(loop, out, waypoints(0, [0.3], [-0.2], [0.0]), 400, received_ns=t_ns)
+    switch = spy.references[100]
+    step = 1e-3
+    assert abs(switch[0, 0] - before[0, 0]) < 2 * step * abs(before[0, 1]) + 1e-9
+    assert abs(switch[0, 1] - before[0, 1]) < 2 * step * abs(before[0, 2]) + 1e-9
+    assert spy.references[-1][0, 0] == pytest.approx(-0.2)
+
+
+def test_samples_after_a_trajectory_take_over():
+    """The reference node's stream (one point at the stamp) replaces a planner's trajectory."""
+    loop, out = make_loop()
+    t_ns = run_trajectory(loop, out, waypoints(0, [0.5], [0.5]), 10)
+    assert loop.trajectory is not None
+    run_timer(loop, out, 5, start_ns=t_ns)
+    assert loop.trajectory is None and internal(out, 'e') == pytest.approx(0.2 - 0.1)
+
+
+def test_a_trajectory_without_positions_is_refused():
+    loop, out = make_loop()
+    message = waypoints(0, [0.2, 0.4], [0.5, 0.3])
+    bad = message._replace(points=(((), (0.0,), (), ()),) * 2)
+    loop.on_reference(bad, 0, 0)
+    assert loop.rejected_messages['reference'] == 1 and loop.trajectory is None
+
+
+@pytest.mark.parametrize('names', [('joint1', 'joint2'), ('joint2', 'gripper', 'joint1')])
+def test_the_robots_joint_names_in_any_order(names):
+    """The ``joints`` are the arm's names: state and reference by those, in any order."""
+    values = dict(load_scenario(Path(__file__).resolve().parents[1] / 'config' / 'ros2_control'
+                                / 'two_link.yaml').controller)
+    values['joints'] = ['shoulder', 'elbow']
+    outputs = Outputs()
+    loop = ControllerLoop(values, False, outputs, now_ns=0)
+    outputs.loop = loop
+    renamed = {'joint1': 'shoulder', 'joint2': 'elbow', 'gripper': 'gripper'}
+    position = {'joint1': 0.1, 'joint2': 0.2, 'gripper': math.nan}
+    loop.on_state(cdr.JointStateSample(0, 0, tuple(renamed[n] for n in names),
+                                       tuple(position[n] for n in names),
+                                       tuple(0.0 for _ in names), ()), 0, 0)
+    assert loop.rejected_messages['state'] == 0
+    assert list(loop.state.position) == [0.1, 0.2] and loop.state.name == ('shoulder', 'elbow')
+    sample = ((0.3, 0.4), (0.0, 0.0), (0.0, 0.0), ())
+    swapped = ((0.4, 0.3), (0.0, 0.0), (0.0, 0.0), ())
+    loop.on_reference(cdr.TrajectorySample(0, 0, ('elbow', 'shoulder'), (swapped,), (0,)), 0, 0)
+    assert loop.rejected_messages['reference'] == 0
+    assert [list(f) for f in loop.references.point] == [list(f) for f in sample]
+
+
+def test_a_float64_multi_array_effort_is_exact_and_needs_the_timer():
+    """effort_output float64_multi_array: the effort's bytes; trigger state is refused."""
+    from adaptive_rbf_control.config import ConfigError
+    values = dict(load_scenario(Path(__file__).resolve().parents[1] / 'config' / 'ros2_control'
+                                / 'two_link.yaml').controller)
+    loop = ControllerLoop(values, False, Outputs(), now_ns=0)
+    assert isinstance(loop.effort_out, cdr.Float64MultiArrayWriter)
+    loop.effort_out.effort[:] = [1.5, -2.5]
+    assert cdr.float64_multi_array(loop.effort_out.data()) == (1.5, -2.5)
+    values['trigger'] = 'state'
+    with pytest.raises((ValueError, ConfigError), match='use trigger timer'):
+        ControllerLoop(values, False, Outputs(), now_ns=0)

@@ -378,42 +378,45 @@ def _subscribes(probe: Probe, topic: str, node_name: str) -> bool:
 
 def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     """
-    In wall time the reference holds y_d(0) until the first ``effort``, then t counts from it.
+    In wall time the reference holds y_d(0) until the loop's first tick, then t counts from it.
 
-    The test is the controller: a subscriber of ``reference`` long before it publishes an
-    effort. Every sample stamped before the effort came is y_d(0) exactly; every later one is
-    y_d(stamp - t_0) with one t_0, between the effort's publication and its arrival (a DDS hop).
-    The ``effort`` subscription goes once the trajectory runs. With ``start_with_loop: false``
-    the trajectory starts at the first subscriber, without any effort.
+    The test is the controller: a subscriber of ``reference`` long before it publishes its
+    first ``controller/internals`` (a tick; published whatever its effort_output). Every sample
+    stamped before the tick came is y_d(0) exactly; every later one is y_d(stamp - t_0) with
+    one t_0, between the tick's publication and its arrival (a DDS hop). The subscription goes
+    once the trajectory runs. With ``start_with_loop: false`` the trajectory starts at the first
+    subscriber, without any tick.
     """
     reference_node = node_processes('reference', *REFERENCE)
     received = []
     subscription = probe.node.create_subscription(
         JointTrajectory, 'reference', received.append,
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    effort = probe.node.create_publisher(JointState, 'effort', ros_common.PUBLISHER_QOS)
-    probe.spin_until(lambda: len(received) >= 300, '300 samples before any effort')
+    tick = probe.node.create_publisher(JointState, 'controller/internals',
+                                       ros_common.PUBLISHER_QOS)
+    probe.spin_until(lambda: len(received) >= 300, '300 samples before any tick')
     held = [(list(m.points[0].positions), list(m.points[0].velocities)) for m in received]
     assert held == [([0.0], [2.0 * math.pi])] * len(held), 'y_d moved before the loop closed'
-    probe.spin_until(lambda: _subscribes(probe, '/effort', 'reference'), 'its effort reader')
+    probe.spin_until(lambda: _subscribes(probe, '/controller/internals', 'reference'),
+                     'its reader of the ticks')
 
     sent_ns = time.time_ns()
-    effort.publish(JointState(name=['u'], effort=[0.0]))
+    tick.publish(JointState(name=['e'], position=[0.0]))
 
     def moving():
-        # Samples stamped after the effort, y_d moved: the next 300 messages the probe takes
+        # Samples stamped after the tick, y_d moved: the next 300 messages the probe takes
         # from its queue could still be samples held from before.
         return [m for m in stamped_after(received, sent_ns) if m.points[0].positions[0] != 0.0]
 
-    probe.spin_until(lambda: len(moving()) >= 200, '200 samples of y_d moving after the effort')
+    probe.spin_until(lambda: len(moving()) >= 200, '200 samples of y_d moving after the tick')
     # Read within the first second, where t maps to y_d one to one.
     starts = {stamp_ns(m) - _sine_t_ns(m) for m in moving()[:200]}
     assert max(starts) - min(starts) <= 1000, sorted(starts)
     start_ns = min(starts)
     assert sent_ns <= start_ns <= sent_ns + 0.5 * timebase.NS_PER_S, (start_ns - sent_ns)
     assert all(m.points[0].positions[0] == 0.0 for m in received if stamp_ns(m) < start_ns)
-    probe.spin_until(lambda: not _subscribes(probe, '/effort', 'reference'),
-                     'the effort subscription to go', 10.0)
+    probe.spin_until(lambda: not _subscribes(probe, '/controller/internals', 'reference'),
+                     'the subscription to go', 10.0)
     _assert_clean_exit(reference_node, reference_node.stop())
 
     probe.spin_until(lambda: subscription.get_publisher_count() == 0, 'the node to go', 10.0)
@@ -421,8 +424,8 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     free = node_processes('reference_free', *REFERENCE, '--ros-args', '-p',
                           'start_with_loop:=false')
     probe.spin_until(lambda: any(m.points[0].positions[0] != 0.0 for m in received
-                                 if stamp_ns(m) > started_ns), 'y_d to move without an effort')
-    assert not _subscribes(probe, '/effort', 'reference')
+                                 if stamp_ns(m) > started_ns), 'y_d to move without a tick')
+    assert not _subscribes(probe, '/controller/internals', 'reference')
     _assert_clean_exit(free, free.stop())
 
 

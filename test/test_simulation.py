@@ -361,3 +361,38 @@ def test_lockstep_measures_no_own_stall():
     entries = dict(loop.diagnostics(STALL_NS).entries)
     assert (entries['own_stalls'], entries['max_tick_interval_s']) == ('0', '0.000000')
     assert loop.summary() is None
+
+
+# ------------------------------------------------------------------ a ros2_control robot stand-in
+def test_published_joints_are_a_joint_state_broadcasters():
+    """The arm's joints shuffled among another, one effort per joint, the applied on its own."""
+    loop, out, clock = make_loop('two_link', published_joints=['gripper', 'joint2', 'joint1'],
+                                 command_interface='float64_multi_array')
+    loop.on_wall_tick(0)
+    loop.on_command((3.0, -4.0), PERIOD_NS // 2)
+    loop.on_wall_tick(PERIOD_NS)
+    position, velocity = loop.simulator.joint_state()
+    latest = out.states[-1]
+    assert latest.name == ('gripper', 'joint2', 'joint1')
+    assert latest.position == (0.0, position[1], position[0])
+    assert latest.velocity == (0.0, velocity[1], velocity[0])
+    assert latest.effort == (0.0, -4.0, 3.0)
+
+
+def test_a_command_of_the_wrong_length_is_refused_and_counted():
+    loop, out, _ = make_loop('two_link', command_interface='float64_multi_array')
+    loop.on_wall_tick(0)
+    loop.on_command((1.0, 2.0, 3.0), PERIOD_NS // 2)
+    loop.on_command((math.nan, 2.0), PERIOD_NS // 2)
+    assert loop.rejected_efforts == 2 and not loop.latest.any()
+    assert 'effort must have 2 values (got 3)' in out.logs[0][1]
+
+
+@pytest.mark.parametrize('overrides, message', [
+    ({'command_interface': 'float64_multi_array', 'lockstep': True}, 'use lockstep false'),
+    ({'published_joints': ['joint1', 'gripper']}, 'must name each joint of two_link'),
+    ({'published_joints': ['joint1', 'joint2', 'joint1']}, 'once'),
+])
+def test_a_robot_interface_that_cannot_work_is_refused(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        make_loop('two_link', **overrides)

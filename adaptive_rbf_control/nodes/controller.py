@@ -5,8 +5,11 @@ Run it on a scenario file, or with no arguments for Example 1 with Theorem 2::
 
     ros2 run adaptive_rbf_control controller --ros-args --params-file config/<scenario>.yaml
 
-Subscribes ``state`` (sensor_msgs/JointState) and ``reference`` (trajectory_msgs/JointTrajectory);
-publishes ``effort`` (sensor_msgs/JointState, effort = u, stamped as its state),
+Subscribes ``state`` (sensor_msgs/JointState; the ``joints`` by name, e.g. ``/joint_states``)
+and ``reference`` (trajectory_msgs/JointTrajectory);
+publishes ``effort`` (sensor_msgs/JointState, effort = u, stamped as its state; or with
+``effort_output:=float64_multi_array`` std_msgs/Float64MultiArray, for a ros2_control
+JointGroupEffortController),
 ``controller/internals`` (sensor_msgs/JointState: the law's internals, then
 :data:`~adaptive_rbf_control.loop.LOOP_INTERNALS` and ``effort_<input>``, in position) every
 tick and ``/diagnostics`` at 1 Hz and on watchdog events; service ``~/reset_adaptation``
@@ -29,6 +32,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -80,7 +84,9 @@ class ControllerNode(Node):
         self._effort_out = self._loop.effort_out
         self._internals_out = self._loop.internals_out
 
-        self._effort_pub = self.create_publisher(JointState, 'effort', ros_common.PUBLISHER_QOS)
+        effort_type = (Float64MultiArray if values['effort_output'] == 'float64_multi_array'
+                       else JointState)
+        self._effort_pub = self.create_publisher(effort_type, 'effort', ros_common.PUBLISHER_QOS)
         self._internals_pub = self.create_publisher(JointState, 'controller/internals',
                                                     ros_common.PUBLISHER_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)

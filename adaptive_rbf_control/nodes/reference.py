@@ -5,7 +5,8 @@ Run it on a scenario file, or with no arguments for Example 1's y_d = sin(2 pi t
 
     ros2 run adaptive_rbf_control reference --ros-args --params-file config/<scenario>.yaml
 
-Publishes ``reference`` (trajectory_msgs/JointTrajectory): joint_names = the plant's outputs;
+Publishes ``reference`` (trajectory_msgs/JointTrajectory): joint_names = the plant's outputs
+(by their ``joints`` names);
 each point is the sample at header.stamp + its time_from_start, with positions = y_d,
 velocities = y_d', accelerations = y_d'' and, for order 3, effort = y_d''' (JointTrajectoryPoint
 has no jerk field); fields above ``order`` stay empty. In wall time a message is one point, at
@@ -49,6 +50,8 @@ class ReferenceNode(Node):
         try:
             self._plant = make_plant(values['plant'])
             self._reference = factory.make_reference(values, self._plant)
+            self._outputs = factory.robot_outputs(factory.robot_joints(values, self._plant),
+                                                  self._plant)
         except ValueError as error:
             raise ConfigError('%s: %s' % (sources.label, error)) from None
         self._fields = cdr.TRAJECTORY_FIELDS[:values['order'] + 1]  # y_d^(0..order)
@@ -58,7 +61,7 @@ class ReferenceNode(Node):
         self._publisher = self.create_publisher(JointTrajectory, 'reference',
                                                 ros_common.PUBLISHER_QOS)
         self._start_ns: Optional[int] = None  # wall time: when t = 0
-        self._effort_sub = None  # wall time, start_with_loop: until the first effort
+        self._loop_sub = None  # wall time, start_with_loop: until the loop's first tick
         self._period_ns = timebase.period_ns(values['rate_hz'])
         # Whole periods, at least one: the next step's sample is always out.
         self._horizon_ns = self._period_ns * max(1, round(
@@ -71,9 +74,12 @@ class ReferenceNode(Node):
             self.create_subscription(Clock, '/clock', self._on_clock, ros_common.LATEST_QOS)
         else:
             if values['start_with_loop']:
-                # Raw: only the arrival matters, the bytes are not read.
-                self._effort_sub = self.create_subscription(
-                    JointState, 'effort', self._on_effort, ros_common.LATEST_QOS, raw=True)
+                # The controller's internals, whatever its effort_output (a ros2_control
+                # command topic has no stamp, and may be another node's). Raw: only the
+                # arrival matters, the bytes are not read.
+                self._loop_sub = self.create_subscription(
+                    JointState, 'controller/internals', self._on_loop, ros_common.LATEST_QOS,
+                    raw=True)
             self.create_timer(1.0 / values['rate_hz'], self._on_timer)
 
     def _message(self, count: int) -> cdr.JointTrajectoryWriter:
@@ -81,7 +87,7 @@ class ReferenceNode(Node):
         message = self._messages.get(count)
         if message is None:
             message = cdr.JointTrajectoryWriter(
-                self._plant.output_names, self._fields,
+                self._outputs, self._fields,
                 [k * self._period_ns for k in range(count)])
             self._messages[count] = message
         return message
@@ -128,8 +134,8 @@ class ReferenceNode(Node):
         self._publish(first_ns, first_ns, (last_ns - first_ns) // self._period_ns + 1)
         self._published_ns = last_ns
 
-    def _on_effort(self, data: bytes) -> None:
-        """Wall time: the loop has closed, so t = 0 is now (see the module notes)."""
+    def _on_loop(self, data: bytes) -> None:
+        """Wall time: the loop has ticked, so t = 0 is now (see the module notes)."""
         del data
         if self._start_ns is None:
             self._start_ns = self.get_clock().now().nanoseconds
@@ -139,17 +145,17 @@ class ReferenceNode(Node):
         if self._start_ns is None:
             if self._publisher.get_subscription_count() == 0:
                 return
-            if self._effort_sub is not None:
-                # y_d(0) until the first effort; none before an effort publisher is matched,
-                # so that the controller cannot compute an effort this node would not hear.
-                if self._effort_sub.get_publisher_count() > 0:
+            if self._loop_sub is not None:
+                # y_d(0) until the first tick; none before the controller's internals are
+                # matched, so that the controller cannot tick unheard by this node.
+                if self._loop_sub.get_publisher_count() > 0:
                     self._publish(now_ns, 0)
                 return
             self._start_ns = now_ns
-        elif self._effort_sub is not None:
+        elif self._loop_sub is not None:
             # Here rather than in its own callback, which the executor is still running.
-            self.destroy_subscription(self._effort_sub)
-            self._effort_sub = None
+            self.destroy_subscription(self._loop_sub)
+            self._loop_sub = None
         self._publish(now_ns, now_ns - self._start_ns)
 
 
