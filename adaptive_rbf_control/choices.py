@@ -7,9 +7,11 @@ this module imports nothing.
 """
 
 #: The control laws and baselines, by the name the ``law`` parameter takes.
-LAWS = ('theorem1', 'theorem2', 'theorem3', 'pid', 'lqr')
-#: The adaptive laws of the paper (the laws with RBF networks).
+LAWS = ('theorem1', 'theorem2', 'theorem3', 'model_free', 'pid', 'lqr')
+#: The adaptive laws of the paper.
 ADAPTIVE_LAWS = ('theorem1', 'theorem2', 'theorem3')
+#: The laws with RBF networks: the paper's and the model-free MIMO law (beyond the paper).
+NETWORK_LAWS = ADAPTIVE_LAWS + ('model_free',)
 #: Robust modifications of the weight update laws.
 ROBUST_MODIFICATIONS = ('none', 'sigma', 'e_modification')
 #: Switching functions of the sliding term u2 of Theorem 2.

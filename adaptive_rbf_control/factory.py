@@ -20,7 +20,8 @@ from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple
 
 from adaptive_rbf_control import parameters
 from adaptive_rbf_control.baselines import linearise, LQRController, PIDController, PIDGains
-from adaptive_rbf_control.laws import (Controller, Theorem1Controller, Theorem1Gains,
+from adaptive_rbf_control.laws import (Controller, ModelFreeController, ModelFreeGains,
+                                       Theorem1Controller, Theorem1Gains,
                                        Theorem2Controller, Theorem2Gains, Theorem3Controller,
                                        Theorem3Gains)
 from adaptive_rbf_control.rbf import RBFNetwork
@@ -298,6 +299,20 @@ def _theorem3(params: dict, plant: PlantModel) -> Theorem3Controller:
                                                                plant.n_outputs))
 
 
+def _model_free(params: dict, plant: PlantModel) -> ModelFreeController:
+    gains = controller_gains(params, plant)
+    network_z = _network(params, plant)
+    n = plant.n_outputs
+    network_q = RBFNetwork.random(
+        params['rbf.neurons'], _per(params['rbf.centre_low'], 2 * n, 'rbf.centre_low')[:n],
+        _per(params['rbf.centre_high'], 2 * n, 'rbf.centre_high')[:n],
+        _per(params['rbf.width'], 2 * n, 'rbf.width')[:n], seed=params['rbf.seed'] + 1,
+        normalised=params['rbf.normalised'])
+    regressor_size = (2 * n + 1) * params['rbf.neurons']
+    return ModelFreeController(gains, network_q, network_z, initial_weights=np.full(
+        (regressor_size, n), params['rbf.initial_weight']))
+
+
 def _pid_gains(params: dict, plant: PlantModel) -> PIDGains:
     n = plant.n_outputs
     low, high = _effort_limits(params, plant)
@@ -317,6 +332,11 @@ register(Law('theorem2', lambda params, plant: Theorem2Gains(
 register(Law('theorem3', lambda params, plant: Theorem3Gains(
     adaptation_gain=params['F'], **_adaptive_gains(params, plant)), _theorem3,
     model_state=True, outputs='mimo'))
+register(Law('model_free', lambda params, plant: ModelFreeGains(
+    kv=params['kv'], lambdas=tuple(params['lambda']), adaptation_gain=params['F'],
+    kappa=params['kappa'], kz=params['kz'], weight_bound=params['weight_bound'],
+    effort_min=_effort_limits(params, plant)[0], effort_max=_effort_limits(params, plant)[1]),
+    _model_free, model_state=True, outputs='mimo'))
 register(Law('pid', _pid_gains, lambda params, plant: PIDController(
     controller_gains(params, plant)), model_state=False))
 # The LQR's gain is designed once, from read-only weights: its gains are the design's.

@@ -721,6 +721,8 @@ class ControllerLoop:
         a trajectory has a point further than a period from the one before (or the stamp).
         """
         period_ns = self.period_ns
+        if not offsets:
+            return False  # refused as a reference without points
         if offsets[0] > period_ns:
             return True
         return any(later - earlier > period_ns for earlier, later in zip(offsets, offsets[1:]))

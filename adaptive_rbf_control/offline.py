@@ -13,6 +13,7 @@ That is the order of the lockstep loop (simulator -> state -> controller -> effo
 simulator), so an offline run and a lockstep run over DDS give the same numbers.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 import math
 from typing import Callable, NamedTuple, Optional, Sequence
@@ -81,6 +82,11 @@ class RunResult:
     def error(self) -> np.ndarray:
         """Return the tracking error e = y_d - y, shape (K, m)."""
         return self.reference - self.output
+
+    def first(self, count: int) -> 'RunResult':
+        """Return the first ``count`` ticks (a recording holds the few after the run's end)."""
+        return dataclasses.replace(self, **{name: getattr(self, name)[:count] for name in (
+            't', 'output', 'reference', 'effort', 'internals', 'state')})
 
 
 def run_offline(scenario: Scenario, duration_s: Optional[float] = None,

@@ -22,7 +22,7 @@ import subprocess
 import sys
 from typing import List, Optional, Sequence
 
-from adaptive_rbf_control import figures, metrics
+from adaptive_rbf_control import figures, metrics, timebase
 from adaptive_rbf_control.config import ConfigError, load_scenario, scenario_files
 from adaptive_rbf_control.offline import run_offline, RunResult, summarise
 from adaptive_rbf_control.replay.analyze import to_run_result
@@ -84,7 +84,9 @@ def run_recorded(path: Path, out: Path, duration_s: float, label: str) -> RunRes
     """
     Run ``path`` over DDS (the ``scenario`` runner, lockstep), record it, read it back.
 
-    The figures and the table then come from the recording, as ``replay`` would read it.
+    The figures and the table then come from the recording, as ``replay`` would read it, up
+    to the run's duration: the ticks of the offline run, the ones the loop made while it was
+    being stopped left out.
     """
     recording = out / (path.stem + '.mcap')
     print('%s: running over DDS, recording %s (%.1f s simulated)'
@@ -95,7 +97,9 @@ def run_recorded(path: Path, out: Path, duration_s: float, label: str) -> RunRes
     if done.returncode != 0:
         raise ValueError('%s: the scenario run failed (exit %d):\n%s' % (
             path, done.returncode, done.stdout[-2000:]))
-    return to_run_result(load_recording(recording))
+    steps = int(round(duration_s * timebase.NS_PER_S / timebase.period_ns(
+        load_scenario(path).controller['rate_hz'])))
+    return to_run_result(load_recording(recording)).first(steps)
 
 
 def run_all(paths: Sequence[Path], out: Path, duration_s: Optional[float] = None,
@@ -239,6 +243,51 @@ def format_lqr_weights(rows: Sequence[dict]) -> str:
     return '\n'.join(lines)
 
 
+#: A model mismatch: the simulated plant's parameters times this (the arm's a1..a5: a payload;
+#: Example 1's g), the laws' models left nominal. Beyond the paper.
+PAYLOAD = 1.3
+#: The scenarios run without and with the payload: a law that takes the model as known beside
+#: those that estimate it or need none.
+MISMATCH = ('two_link', 'two_link_wide', 'two_link_model_free', 'two_link_pid',
+            'example1_f_unknown', 'example1_f_g_unknown')
+
+
+def run_mismatch(paths: Sequence[Path], duration_s: Optional[float] = None) -> List[dict]:
+    """Run each scenario of :data:`MISMATCH` in ``paths`` as it is and with the payload."""
+    rows = []
+    chosen = [path for path in paths if path.stem in MISMATCH]
+    for index, path in enumerate(chosen, start=1):
+        base = load_scenario(path)
+        duration = base.scenario['duration_s'] if duration_s is None else duration_s
+        row = {'scenario': base.name, 'law': base.controller['law'], 'payload': PAYLOAD}
+        for key, scale in (('nominal', 1.0), ('with_payload', PAYLOAD)):
+            progress = Progress('[mismatch %d/%d] %s x%g' % (index, len(chosen), base.name,
+                                                             scale), duration)
+            result = run_offline(dataclasses.replace(base, simulator=dict(
+                base.simulator, plant_scale=scale)), duration_s=duration, progress=progress)
+            progress.done()
+            summary = summarise(result, base.scenario['rms_after_s'])
+            row[key] = {'rms_after': summary['rms_after'], 'peak_effort': summary['peak_effort']}
+        rows.append(row)
+    return rows
+
+
+def format_mismatch(rows: Sequence[dict]) -> str:
+    """Return the model-mismatch rows as a Markdown table."""
+    lines = ['| scenario | law | RMS e after, nominal plant | RMS e after, x%g plant | ratio | '
+             'peak abs(u), x%g plant |' % (PAYLOAD, PAYLOAD), '|---|---|---|---|---|---|']
+    for row in rows:
+        nominal, scaled = row['nominal'], row['with_payload']
+        lines.append('| %s | %s | %s | %s | %s | %s |' % (
+            row['scenario'], row['law'],
+            ', '.join('%.2g' % v for v in nominal['rms_after']),
+            ', '.join('%.2g' % v for v in scaled['rms_after']),
+            ', '.join('%.2f' % (b / a)
+                      for a, b in zip(nominal['rms_after'], scaled['rms_after'])),
+            ', '.join('%.3g' % v for v in scaled['peak_effort'])))
+    return '\n'.join(lines)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Entry point of ``paper``."""
     parser = argparse.ArgumentParser(prog='paper', description=__doc__.split('\n')[0])
@@ -266,10 +315,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         variants = [row for p in variants_of for row in run_variants(p, args.duration)]
         weights = [row for p in paths if p.stem == 'mems_lqr'
                    for row in run_lqr_weights(p, args.duration)]
+        mismatch = run_mismatch(paths, args.duration)
     except (ConfigError, ValueError) as error:
         print('paper: %s' % error, file=sys.stderr)
         return 1
     (args.out / 'variants.json').write_text(json.dumps(variants + weights, indent=2) + '\n')
+    (args.out / 'mismatch.json').write_text(json.dumps(mismatch, indent=2) + '\n')
     print(format_table(rows))
     if variants:
         print()
@@ -277,8 +328,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if weights:
         print()
         print(format_lqr_weights(weights))
-    print('\nwrote %s, %s and the figures'
-          % (args.out / 'results.json', args.out / 'variants.json'))
+    if mismatch:
+        print()
+        print(format_mismatch(mismatch))
+    print('\nwrote %s, %s, %s and the figures' % (
+        args.out / 'results.json', args.out / 'variants.json', args.out / 'mismatch.json'))
     return 0
 
 

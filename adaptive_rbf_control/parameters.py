@@ -16,7 +16,8 @@ import math
 from typing import Any, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
 from adaptive_rbf_control.choices import (
-    ADAPTIVE_LAWS, ANTI_WINDUP, DISTURBANCE_KINDS, EFFORT_INTERFACES, LAWS, PROJECTIONS,
+    ADAPTIVE_LAWS, ANTI_WINDUP, DISTURBANCE_KINDS, EFFORT_INTERFACES, LAWS, NETWORK_LAWS,
+    PROJECTIONS,
     REFERENCE_KINDS, REFERENCE_LOSSES, ROBUST_MODIFICATIONS, SAFE_EFFORTS, SLIDING_SWITCHES,
     TRIGGERS)
 from adaptive_rbf_control.timebase import NS_PER_S, period_ns
@@ -194,6 +195,8 @@ POSITIVE = {'low': 0.0, 'low_open': True}
 NON_NEGATIVE = {'low': 0.0}
 # Which laws a controller parameter belongs to.
 _ADAPTIVE = {'laws': ADAPTIVE_LAWS}
+_NETWORK = {'laws': NETWORK_LAWS}
+_MODEL_FREE = {'laws': ('model_free',)}
 _THEOREM2 = {'laws': ('theorem2',)}
 _PID = {'laws': ('pid',)}
 _LQR = {'laws': ('lqr',)}
@@ -243,12 +246,12 @@ CONTROLLER = (
     _p('trigger', 'timer', 'when the effort is computed: timer (fixed-rate wall/sim timer) or '
        'state (on each state message; exact lockstep)', read_only=True, choices=TRIGGERS),
     _p('kv', 20.0, 'k_v of (3)/(17), K_v = k_v I of (31): gain on the filtered error r (1/s)',
-       **POSITIVE, high=1.0e6, **_ADAPTIVE),
+       **POSITIVE, high=1.0e6, **_NETWORK),
     _p('lambda', [15.0], 'lambda_1..lambda_{n-1} of the filtered error (2) (SISO; the '
        'polynomial must be Hurwitz), or the diagonal of Lambda (MIMO)', **POSITIVE, high=1.0e6,
-       **_ADAPTIVE),
+       **_NETWORK),
     _p('F', 5.0, 'adaptation gain F = F I of the f network, (12)/(24)/(41)', **POSITIVE,
-       high=1.0e6, **_ADAPTIVE),
+       high=1.0e6, **_NETWORK),
     _p('G', 1.0, 'adaptation gain G = G I of the g network, (26) (theorem2)', **POSITIVE,
        high=1.0e6, **_THEOREM2),
     _p('g_l', 1.0, 'known lower bound g_l of g(x) > 0 (theorem2)', **POSITIVE, high=1.0e6,
@@ -284,22 +287,29 @@ CONTROLLER = (
     _p('lqr_discrete', True, 'design the LQR on the ZOH discretisation at rate_hz (true) or '
        'in continuous time (false)', read_only=True, **_LQR),
     _p('rbf.neurons', 30, 'number of Gaussian neurons of each network', read_only=True,
-       low=1, high=10000, **_ADAPTIVE),
+       low=1, high=10000, **_NETWORK),
     _p('rbf.centre_low', [0.0], 'lower corner of the box the centres are drawn from, one '
-       'value or one per network input', read_only=True, **_ADAPTIVE),
+       'value or one per network input', read_only=True, **_NETWORK),
     _p('rbf.centre_high', [1.0], 'upper corner of the box the centres are drawn from',
-       read_only=True, **_ADAPTIVE),
+       read_only=True, **_NETWORK),
     _p('rbf.width', [1.0], 'Gaussian width sigma, one value or one per network input '
-       '(units of the input)', read_only=True, **POSITIVE, **_ADAPTIVE),
+       '(units of the input)', read_only=True, **POSITIVE, **_NETWORK),
     _p('rbf.normalised', False, 'normalise the basis of the f network to sum 1',
-       read_only=True, **_ADAPTIVE),
+       read_only=True, **_NETWORK),
     _p('rbf.normalised_g', True, 'normalise the basis of the g network (theorem2) to sum 1: '
        'g_hat is then a convex combination of P, which discrete_safe keeps >= g_l',
        read_only=True, **_THEOREM2),
     _p('rbf.seed', 1, 'seed of the random centres of the f network (the g network uses '
-       'seed + 1)', read_only=True, low=0, **_ADAPTIVE),
+       'seed + 1)', read_only=True, low=0, **_NETWORK),
     _p('rbf.initial_weight', 0.0, 'initial value of every weight of the f network',
-       read_only=True, **_ADAPTIVE),
+       read_only=True, **_NETWORK),
+    _p('kappa', 0.1, "e-modification gain kappa of the weight update W' = F psi r^T - "
+       'kappa F |r| (W - W(0)) (model_free; 0: the plain gradient law)', **NON_NEGATIVE,
+       high=1.0e6, **_MODEL_FREE),
+    _p('kz', 0.0, 'gain of the robust term v = -kz (|W| + weight_bound) r (model_free; 0: '
+       'none)', **NON_NEGATIVE, high=1.0e6, **_MODEL_FREE),
+    _p('weight_bound', 0.0, "Z_B, the bound on the ideal weights' norm in the robust term "
+       '(model_free)', **NON_NEGATIVE, high=1.0e9, **_MODEL_FREE),
     _p('g_hat_initial', 2.0, "initial estimate g_hat of g, scaled into the g network's "
        'weights at start; must exceed g_l (theorem2)', read_only=True, **POSITIVE,
        **_THEOREM2),
@@ -399,6 +409,9 @@ SIMULATOR = (
        'stall', read_only=True, **POSITIVE, high=60.0, relation=AtLeastPeriods('rate_hz')),
     _p('safe_effort', 'zero', 'effort integrated after effort_timeout_s: zero, or hold (the '
        'last effort received, kept)', read_only=True, choices=SAFE_EFFORTS),
+    _p('plant_scale', 1.0, "the simulated plant's physical parameters times this while the "
+       "controller's model stays nominal: a model mismatch (two_link: a1..a5, a payload; "
+       'benchmark: g; mems: 1 only)', read_only=True, **POSITIVE, high=100.0),
     _p('published_joints', [], "the joints of state, in order: the plant's and any others "
        "(published at 0), as a robot's joint_state_broadcaster publishes them (effort: the "
        "applied input i on the plant's joint i); empty: the plant's joints", read_only=True,

@@ -59,6 +59,10 @@ STARTUP_TIMEOUT_S = 60.0
 STALL_TIMEOUT_S = 15.0
 #: The runner (its watcher) runs this far below the loop's SCHED_FIFO priority.
 WATCH_PRIORITY_BELOW = 10
+#: Lockstep's thread_priority unless one is given: simulated time needs no real-time
+#: scheduling, and loop nodes at SCHED_FIFO running flat out starve a recorder at normal
+#: priority, which then loses the oldest messages of its queues.
+LOCKSTEP_PRIORITY = 0
 #: Waits after SIGINT, then after SIGTERM, before the next signal.
 STOP_WAITS_S = (10.0, 3.0)
 # Deep enough that nothing is lost while this process is briefly descheduled.
@@ -364,8 +368,8 @@ class ScenarioRun:
                  record: Optional[str], options: Optional[Dict[str, str]] = None) -> None:
         self.scenario = scenario
         self.options = {name: json.dumps(value) for name, value in (options or {}).items()}
-        loop_priority = (options or {}).get('thread_priority',
-                                            scenario.controller['thread_priority'])
+        loop_priority = (options or {}).get('thread_priority', (
+            scenario.controller['thread_priority'] if realtime else LOCKSTEP_PRIORITY))
         #: This process: SCHED_FIFO below the loop (a measuring instrument that must not
         #: lose messages under load, nor delay a tick).
         self.watch_priority = max(0, loop_priority - WATCH_PRIORITY_BELOW)
@@ -394,7 +398,9 @@ class ScenarioRun:
     def _commands(self) -> Dict[str, List[str]]:
         sim_time = 'false' if self.realtime else 'true'
         simulator = self.scenario.simulator_name
-        options = self.options
+        options = dict(self.options)
+        if not self.realtime:
+            options.setdefault('thread_priority', LOCKSTEP_PRIORITY)
         return {
             'controller': node_command(NODE_MODULES['controller'], self.config, {
                 'use_sim_time': sim_time, 'trigger': 'timer' if self.realtime else 'state',

@@ -34,6 +34,7 @@ LAW_SCENARIOS = {
     'theorem1': 'example1_f_unknown.yaml',
     'theorem2': 'example1_f_g_unknown.yaml',
     'theorem3': 'two_link.yaml',
+    'model_free': 'two_link_model_free.yaml',
     'pid': 'example1_pid.yaml',
     'lqr': 'mems_lqr.yaml',
 }
@@ -130,7 +131,13 @@ def _time_calls(call: Callable, inputs: Sequence[Tick]) -> np.ndarray:
 
 
 def networks_of(controller) -> list:
-    """Return the RBF networks a controller evaluates each tick (none for the baselines)."""
+    """
+    Return the RBF networks a controller evaluates each tick (none for the baselines).
+
+    The model-free law's regressor takes more than the state (its a and v): it has no floor.
+    """
+    if hasattr(controller, 'regressor'):
+        return []
     if hasattr(controller, 'network_f'):
         return [controller.network_f, controller.network_g]
     if hasattr(controller, 'network'):

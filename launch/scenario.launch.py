@@ -56,6 +56,10 @@ def loop_nodes(context):
     config = scenario_file(LaunchConfiguration('config').perform(context))
     realtime = LaunchConfiguration('realtime').perform(context).lower() in ('true', '1')
     options = realtime_options(context)
+    if not realtime:
+        # Simulated time needs no real-time scheduling, and loop nodes at SCHED_FIFO running
+        # flat out starve a recorder (ros2 bag record) at normal priority.
+        options.setdefault('thread_priority', 0)
     with open(config) as stream:
         plant = yaml.safe_load(stream)['scenario']['ros__parameters']['plant']
     return [
@@ -78,7 +82,8 @@ def generate_launch_description() -> LaunchDescription:
                               description='true: wall time; false: lockstep simulated time'),
         DeclareLaunchArgument('thread_priority', default_value='',
                               description="the nodes' SCHED_FIFO priority, 1-99; 0: normal "
-                              "scheduling (empty: the file's, else 50)"),
+                              "scheduling (empty: in wall time the file's, else 50; in "
+                              'lockstep 0)'),
         DeclareLaunchArgument('cpu_affinity', default_value='',
                               description="CPUs the nodes run on, e.g. [1] (empty: the file's, "
                               'else any)'),

@@ -129,6 +129,26 @@ class PlantModel(ABC):
     def input_gain(self, x: ArrayLike) -> Union[float, np.ndarray]:
         """Return g in controller coordinates: a float (SISO) or an ndarray (n, m) (MIMO)."""
 
+    def scaled(self, scale: float) -> 'PlantModel':
+        """
+        Return this plant with its physical parameters times ``scale``: a model mismatch.
+
+        The simulator integrates the scaled plant while the controller keeps this one's model.
+
+        Raises
+        ------
+        ValueError
+            If the plant has no parameters to scale (``scale`` must then be 1).
+
+        """
+        if scale == 1.0:
+            return self
+        return self._scaled(scale)
+
+    def _scaled(self, scale: float) -> 'PlantModel':
+        raise ValueError(f'plant {self.name} has no parameters to scale: plant_scale must be '
+                         f'1.0 for it (got {scale})')
+
     def derivative(self, t: float, state: ArrayLike, effort: ArrayLike) -> np.ndarray:
         """
         Return the time derivative of the physical state as an ndarray.

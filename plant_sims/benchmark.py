@@ -5,7 +5,7 @@ from typing import Sequence
 
 import numpy as np
 
-from plant_sims.base import ArrayLike, PlantModel
+from plant_sims.base import ArrayLike, finite_number, PlantModel
 
 _PI = math.pi
 _THREE_PI = 3.0 * math.pi
@@ -38,6 +38,11 @@ class BenchmarkPlant(PlantModel):
     and velocity x2. Both f and g are bounded and g(x) >= 1 > 0 everywhere, so the model is
     valid for every finite state.
 
+    Parameters
+    ----------
+    g_scale : float
+        A factor on g, > 0 (a model mismatch; 1: the paper's plant).
+
     Notes
     -----
     Eq. (43):
@@ -61,6 +66,13 @@ class BenchmarkPlant(PlantModel):
     joint_names = ('x',)
     relative_degree = 2
     output_index = (0,)
+
+    def __init__(self, g_scale: float = 1.0) -> None:
+        self.g_scale = finite_number('benchmark', 'g_scale', g_scale, positive=True)
+
+    def _scaled(self, scale: float) -> 'BenchmarkPlant':
+        """Return the plant with g times ``scale`` (f is what every law estimates)."""
+        return BenchmarkPlant(self.g_scale * scale)
 
     @property
     def default_initial_state(self) -> np.ndarray:
@@ -99,12 +111,12 @@ class BenchmarkPlant(PlantModel):
             arg = _PI * x2
             sinc_2 = _sin(arg) / arg
         return (x2, 16.0 * sinc_1 * sinc_2 * sinc_2
-                + (2.0 + _sin(_THREE_PI * (x1 - 0.5))) * effort[0])
+                + self.g_scale * (2.0 + _sin(_THREE_PI * (x1 - 0.5))) * effort[0])
 
     def drift(self, x: ArrayLike) -> float:
         """Return f(x) of (43)."""
         return self._f(float(x[0]), float(x[1]))
 
     def input_gain(self, x: ArrayLike) -> float:
-        """Return g(x) of (43); it depends on x1 only and lies in [1, 3]."""
-        return self._g(float(x[0]))
+        """Return g(x) of (43) (times ``g_scale``); it depends on x1 only, in [1, 3] at 1."""
+        return self.g_scale * self._g(float(x[0]))

@@ -55,6 +55,7 @@ def make_simulator(params: dict, plant: PlantModel) -> Simulator:
                                                len(initial)))
     if not all(math.isfinite(v) for v in initial):
         raise ValueError('initial_state must be finite (got %r)' % (list(initial),))
-    return Simulator(plant, np.asarray(initial, dtype=float),
+    # A model mismatch: the plant integrated is scaled, the controller's model is not.
+    return Simulator(plant.scaled(params['plant_scale']), np.asarray(initial, dtype=float),
                      period_ns=period_ns(params['rate_hz']), substeps=params['substeps'],
                      disturbances=parse_disturbances(disturbance_specs(params)))

@@ -64,6 +64,10 @@ class TwoLinkArm(PlantModel):
                 f'needs a3 (a1 - a3) > a2^2 / 4 (got {self.a3 * (self.a1 - self.a3)} <= '
                 f'{0.25 * self.a2 * self.a2})')
 
+    def _scaled(self, scale: float) -> 'TwoLinkArm':
+        """Return the arm with a1..a5 times ``scale`` (a payload: inertias and gravity)."""
+        return TwoLinkArm(*(scale * a for a in (self.a1, self.a2, self.a3, self.a4, self.a5)))
+
     @property
     def default_initial_state(self) -> np.ndarray:
         """Return the state at rest at theta = (0, 0); the paper gives none."""

@@ -15,7 +15,7 @@ def controller_params(**values):
 @pytest.mark.parametrize('plant, law, lambdas, words', [
     ('mems', 'theorem1', [15.0], 'lambda must have 2 values'),
     ('benchmark', 'theorem2', [15.0, 10.0], 'lambda must have 1 value'),
-    ('two_link', 'theorem1', [15.0], 'use theorem3, pid or lqr'),
+    ('two_link', 'theorem1', [15.0], 'use theorem3, model_free, pid or lqr'),
     ('benchmark', 'theorem3', [15.0], 'use theorem1, theorem2, pid or lqr'),
 ])
 def test_gains_that_do_not_fit_the_plant_are_refused(plant, law, lambdas, words):

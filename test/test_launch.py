@@ -108,10 +108,12 @@ def test_scenario_nodes(launch_module, config, realtime):
         assert kwargs['package'] == 'adaptive_rbf_control'
         assert kwargs['executable'] in _executables(), kwargs['executable']
         assert kwargs['parameters'][0] == str(config)
+    # Lockstep at normal scheduling: FIFO nodes running flat out starve a recorder.
+    lockstep = {} if wall else {'thread_priority': 0}
     assert by_name['controller']['parameters'][1] == {
-        'use_sim_time': not wall, 'trigger': 'timer' if wall else 'state'}
-    assert by_name['reference']['parameters'][1] == {'use_sim_time': not wall}
-    assert by_name[SIMULATORS[plant]]['parameters'][1] == {'lockstep': not wall}
+        'use_sim_time': not wall, 'trigger': 'timer' if wall else 'state', **lockstep}
+    assert by_name['reference']['parameters'][1] == {'use_sim_time': not wall, **lockstep}
+    assert by_name[SIMULATORS[plant]]['parameters'][1] == {'lockstep': not wall, **lockstep}
 
 
 @pytest.mark.parametrize('given, passed', [

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.ros
 
 CONTROLLER = ('-m', 'adaptive_rbf_control.nodes.controller')
 #: A plant each law fits.
-PLANTS = {'theorem3': 'two_link', 'lqr': 'mems'}
+PLANTS = {'theorem3': 'two_link', 'model_free': 'two_link', 'lqr': 'mems'}
 #: What rclpy declares on every node.
 RCLPY = {'use_sim_time', 'start_type_description_service'}
 BASELINES = {'kp', 'ki', 'kd', 'anti_windup', 'lqr_q', 'lqr_r', 'lqr_set_point', 'lqr_discrete'}

@@ -62,12 +62,18 @@ def test_realtime_example1_within_twice_offline(node_processes, tmp_path):
                                                           expected)
 
 
-def test_record_starts_before_the_loop(node_processes, tmp_path):
-    """With --record, the recording starts with the first tick (t = 0) and runs to the end."""
+def test_record_starts_before_the_loop_and_keeps_every_tick(node_processes, tmp_path):
+    """
+    With --record, the recording starts with the first tick (t = 0) and runs to the end.
+
+    It holds every tick: lockstep runs as fast as the loop can, and a recorder that fell
+    behind would lose the oldest messages of its queues (seen with the loop at SCHED_FIFO, which
+    lockstep therefore does not use). 5 s: longer than the queues' 1000 messages.
+    """
     from mcap.reader import make_reader
     config = ROOT / 'config' / 'example1_f_unknown.yaml'
     recording = tmp_path / 'run.mcap'
-    summary = run(node_processes, tmp_path, config, '--duration', '1.0', '--record',
+    summary = run(node_processes, tmp_path, config, '--duration', '5.0', '--record',
                   str(recording))
     stamps = {}
     with open(recording, 'rb') as stream:
@@ -80,3 +86,6 @@ def test_record_starts_before_the_loop(node_processes, tmp_path):
         assert stamps.get(topic), 'nothing recorded on %s' % topic
         assert min(stamps[topic]) == 0, '%s misses the first step' % topic
     assert max(stamps['/controller/internals']) >= (summary['ticks'] - 1) * 1_000_000
+    ticks = sorted(set(stamps['/controller/internals']))
+    assert len(ticks) >= summary['ticks'], 'the recording lost %d of %d ticks' % (
+        summary['ticks'] - len(ticks), summary['ticks'])

@@ -914,3 +914,9 @@ def test_a_float64_multi_array_effort_is_exact_and_needs_the_timer():
     values['trigger'] = 'state'
     with pytest.raises((ValueError, ConfigError), match='use trigger timer'):
         ControllerLoop(values, False, Outputs(), now_ns=0)
+
+
+def test_a_reference_without_points_is_refused_not_raised():
+    loop, out = make_loop()
+    loop.on_reference(cdr.TrajectorySample(0, 0, ('x',), (), ()), 0, 0)
+    assert loop.rejected_messages['reference'] == 1

@@ -53,8 +53,24 @@ def test_unknown_plant_names_the_allowed_ones():
 def test_unknown_parameter_names_the_allowed_ones():
     with pytest.raises(ValueError, match=r"no parameter 'mass_kg'; allowed: 'area'.*'resistance'"):
         make_plant('mems', mass_kg=1.0)
-    with pytest.raises(ValueError, match=r"'benchmark' has no parameter 'a1'; allowed: none"):
+    with pytest.raises(ValueError, match=r"'benchmark' has no parameter 'a1'; allowed: 'g_scale'"):
         make_plant('benchmark', a1=1.0)
+
+
+@pytest.mark.parametrize('name, scaled', [
+    ('two_link', lambda plant: [plant.a1, plant.a2, plant.a3, plant.a4, plant.a5]),
+    ('benchmark', lambda plant: [plant.input_gain([0.3, 0.0])])])
+def test_a_scaled_plant_has_its_parameters_times_the_scale(name, scaled):
+    """plant_scale: the arm's a1..a5 (a payload), the benchmark's g; f untouched."""
+    plant = make_plant(name)
+    heavier = plant.scaled(1.3)
+    assert scaled(heavier) == pytest.approx([1.3 * v for v in scaled(plant)])
+    assert plant.scaled(1.0) is plant
+
+
+def test_a_plant_without_parameters_to_scale_refuses_a_scale():
+    with pytest.raises(ValueError, match='plant_scale must be 1.0 for it'):
+        make_plant('mems').scaled(1.3)
 
 
 @pytest.mark.parametrize('name', PLANT_NAMES)

@@ -15,7 +15,8 @@ import pytest
 
 #: A scenario of each law.
 SCENARIOS = {'theorem1': 'example1_f_unknown', 'theorem2': 'example1_f_g_unknown',
-             'theorem3': 'two_link', 'pid': 'example1_pid', 'lqr': 'mems_lqr'}
+             'theorem3': 'two_link', 'model_free': 'two_link_model_free', 'pid': 'example1_pid',
+             'lqr': 'mems_lqr'}
 #: The choices of the gains, by field: (gains class, field, the names it allows).
 CHOICES = [(Theorem1Gains, 'robust_modification', choices.ROBUST_MODIFICATIONS),
            (Theorem2Gains, 'robust_modification', choices.ROBUST_MODIFICATIONS),
@@ -32,6 +33,8 @@ MISFITS = {
                  'adaptation_gain_g has 7 entries but 30'),
     'theorem3': ({'kv': 60.0, 'adaptation_gain': (1.0,) * 29},
                  'adaptation_gain has 29 entries but 30'),
+    'model_free': ({'kv': 60.0, 'adaptation_gain': (1.0,) * 149},
+                   'adaptation_gain has 149 entries but 150'),
     'pid': ({'kp': (1.0, 2.0)}, 'kp has 2 entries but the controller has 1 axes'),
     'lqr': ({'effort_max': 0.5, 'gain': ((1.0, 2.0),)},
             'gain has shape (1, 2) but this controller has (1, 3)'),
@@ -64,7 +67,7 @@ def test_the_registry_holds_every_law_by_its_name():
 def test_every_law_implements_the_protocol(law):
     controller, scenario, state, reference = _loop(law)
     assert isinstance(controller, Controller)
-    assert type(controller).__name__.lower().startswith(law)
+    assert type(controller).__name__.lower().startswith(law.replace('_', ''))
     result = controller.step(0.0, 0.001, state, reference[:, :controller.order + 1])
     assert len(result.internals) == len(controller.internal_names)
     assert all(isinstance(name, str) for name in controller.internal_names)
@@ -76,7 +79,8 @@ def test_every_law_implements_the_protocol(law):
 @pytest.mark.parametrize('law', choices.LAWS)
 def test_the_registry_builds_each_law_from_its_own_parameters_only(law):
     # validate returns the law's parameters only: a builder reading another law's would fail.
-    plant = {'theorem3': 'two_link', 'lqr': 'mems'}.get(law, 'benchmark')
+    plant = {'theorem3': 'two_link', 'model_free': 'two_link', 'lqr': 'mems'}.get(law,
+                                                                                'benchmark')
     values = parameters.validate(parameters.CONTROLLER, {'law': law, 'plant': plant})
     assert set(values) == set(factory.REGISTRY[law].parameters)
     controller = factory.make_controller(values, make_plant(plant))

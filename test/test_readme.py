@@ -1,4 +1,4 @@
-"""The README's tables are what the code says: parameters, and the paper's results."""
+"""The README's tables are what the code says: parameters, the paper's results, a wrong model."""
 
 import math
 from pathlib import Path
@@ -67,3 +67,23 @@ def test_results_table_is_what_the_runs_give(name):
         assert agrees(shown, value), (name, 'rms', shown, value)
     for shown, value in zip(numbers(row[3]), summary['rms_after']):
         assert agrees(shown, value), (name, 'rms_after', shown, value)
+
+
+def mismatch_rows() -> dict:
+    return {cells[0]: cells for cells in (
+        [c.strip() for c in line.strip('|').split('|')]
+        for line in section('mismatch').splitlines()[2:])}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', sorted(mismatch_rows()))
+def test_mismatch_table_is_what_the_runs_give(name):
+    """Every RMS of the model-mismatch table is what the offline runs give, with and without."""
+    from adaptive_rbf_control.paper import run_mismatch
+    row = mismatch_rows()[name]
+    [run] = run_mismatch([ROOT / 'config' / ('%s.yaml' % name)])
+    assert row[1] == run['law']
+    for shown, value in zip(numbers(row[2]), run['nominal']['rms_after']):
+        assert agrees(shown, value), (name, 'nominal', shown, value)
+    for shown, value in zip(numbers(row[3]), run['with_payload']['rms_after']):
+        assert agrees(shown, value), (name, 'with_payload', shown, value)

@@ -16,10 +16,10 @@ per tick::
 from typing import Any, Mapping, Protocol, runtime_checkable, Sequence
 
 from adaptive_rbf_control.choices import ROBUST_MODIFICATIONS
-from adaptive_rbf_control.filtered_error import check_hurwitz
+from adaptive_rbf_control.filtered_error import check_hurwitz, MimoFilteredError
 from adaptive_rbf_control.laws.common import (
-    choice, diagonal, effort_limits, finite_number, NetworkWeights, positive_number,
-    StepResult)
+    as_reference, as_state, check_dt, choice, diagonal, effort_limits, finite_number,
+    limit_arrays, NetworkWeights, positive_number, scalar_or_vector, StepResult)
 import numpy as np
 
 
@@ -129,6 +129,20 @@ class SisoGains(Gains):
         return len(self.lambdas) + 1
 
 
+class MimoGains(Gains):
+    """Base of the gains of a MIMO law: diagonals ``kv``, ``lambdas`` and ``adaptation_gain``."""
+
+    def filtered_error(self) -> dict:
+        """Validate kv, lambdas (> 0, scalars or n entries, the same n) and F (> 0)."""
+        fields = {name: scalar_or_vector(name, getattr(self, name))
+                  for name in ('kv', 'lambdas', 'adaptation_gain')}
+        kv_size, lambda_size = np.size(fields['kv']), np.size(fields['lambdas'])
+        if kv_size > 1 and lambda_size > 1 and kv_size != lambda_size:
+            raise ValueError(f'kv and lambdas must have the same length n (got {kv_size} and '
+                             f'{lambda_size})')
+        return fields
+
+
 class GainedController:
     """
     Base of the controllers: the gains' type check, ``gains``, `set_gains` and `reset`.
@@ -178,6 +192,86 @@ class GainedController:
         """Restore the initial weights."""
         for weights in self._adaptive:
             weights.reset()
+
+
+class MimoController(GainedController):
+    """
+    Base of the MIMO laws: n outputs, m inputs, one weight matrix W (N, n), their internals.
+
+    A subclass sets ``_n``, ``_m`` and ``_weights`` (the `NetworkWeights` of W) before `_adopt`.
+    """
+
+    _n = 0
+    _m = 0
+    _weights: NetworkWeights
+
+    @staticmethod
+    def mimo_internal_names(n: int) -> tuple:
+        """Return e_1..e_n, r_1..r_n, f_hat_1..f_hat_n, weight_norm_f."""
+        return tuple(f'{name}_{i}' for name in ('e', 'r', 'f_hat') for i in range(1, n + 1)) + (
+            'weight_norm_f',)
+
+    def _adopt_mimo(self, gains: Any) -> None:
+        """Name the internals, make W the adaptive state and install the first gains."""
+        self.internal_names = self.mimo_internal_names(self._n)
+        self._adaptive = (self._weights,)
+        self._adopt(gains)
+
+    def _mimo_terms(self, gains: Any, swapping: bool) -> tuple:
+        """
+        Check the gains for this controller; return K_v, Lambda, the filtered error, limits.
+
+        The adaptation gain is installed too, last (a bad length changes nothing).
+        """
+        n = self._n
+        self._check_outputs(gains, swapping)
+        kv = diagonal('kv', gains.kv, n)
+        lambdas = diagonal('lambdas', gains.lambdas, n)
+        low, high = limit_arrays(gains.effort_min, gains.effort_max, self._m)
+        error = MimoFilteredError(lambdas)
+        install_adaptation(gains, {'adaptation_gain': self._weights})
+        return kv, lambdas, error, low, high
+
+    def _tracking(self, dt: object, state: object, reference: object) -> tuple:
+        """
+        Check a step's inputs; return dt, z, the reference, e, e' and r = e' + Lambda e.
+
+        ``state`` is z = (z1, z2) (2n,), ``reference`` (n, >= 3) rows z1d, z1d', z1d''.
+        """
+        dt = check_dt(dt)
+        z = as_state('state', state, (2 * self._n,))
+        ref = as_reference(reference, self._n, 3)
+        e, e_dot = self._error.errors(z, ref)
+        return dt, z, ref, e, e_dot, self._error.filtered(e, e_dot)
+
+    def _check_outputs(self, gains: Any, swapping: bool) -> None:
+        """Refuse a kv or lambdas with other than 1 or n entries (n is fixed at build)."""
+        n = self._n
+        for name in ('kv', 'lambdas'):
+            value = getattr(gains, name)
+            if isinstance(value, tuple) and len(value) not in (1, n):
+                reason = ('the number of outputs cannot change via set_gains (build a new '
+                          'controller)' if swapping else
+                          f'the network has 2n = {2 * n} inputs (give a scalar or n entries)')
+                raise ValueError(f'{name} has {len(value)} entries but this controller has '
+                                 f'n = {n} outputs; {reason}')
+
+    @property
+    def weights(self) -> np.ndarray:
+        """W, shape (N, n) (a copy)."""
+        return self._weights.weights
+
+    weights_f = weights
+
+    @property
+    def n_outputs(self) -> int:
+        """Return the number of outputs n (reference rows)."""
+        return self._n
+
+    @property
+    def n_inputs(self) -> int:
+        """Return the number of effort entries m."""
+        return self._m
 
 
 def install_adaptation(gains: Any, weights: Mapping[str, NetworkWeights]) -> None:

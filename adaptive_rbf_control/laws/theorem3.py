@@ -4,17 +4,16 @@ from dataclasses import dataclass
 import math
 from typing import Callable, Sequence
 
-from adaptive_rbf_control.filtered_error import MimoFilteredError
 from adaptive_rbf_control.laws.common import (
-    all_finite, as_reference, as_state, check_dt, checked_weights, clip_effort, diagonal,
-    leakage, limit_arrays, NetworkWeights, NonFiniteInput, norm, scalar_or_vector, StepResult)
-from adaptive_rbf_control.laws.protocol import GainedController, Gains, install_adaptation
+    all_finite, checked_weights, clip_effort, leakage, NetworkWeights, NonFiniteInput, norm,
+    StepResult)
+from adaptive_rbf_control.laws.protocol import MimoController, MimoGains
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
 
 
 @dataclass(frozen=True)
-class Theorem3Gains(Gains):
+class Theorem3Gains(MimoGains):
     """
     Gains of the Theorem 3 controller (validated on construction).
 
@@ -52,16 +51,10 @@ class Theorem3Gains(Gains):
 
     def validated(self) -> dict:
         """Return the fields checked: kv, lambdas, F (same lengths), the limits, the leakage."""
-        fields = {name: scalar_or_vector(name, getattr(self, name))
-                  for name in ('kv', 'lambdas', 'adaptation_gain')}
-        kv_size, lambda_size = (np.size(fields['kv']), np.size(fields['lambdas']))
-        if kv_size > 1 and lambda_size > 1 and kv_size != lambda_size:
-            raise ValueError(f'kv and lambdas must have the same length n (got {kv_size} and '
-                             f'{lambda_size})')
-        return {**fields, **self.limits(), **self.robust()}
+        return {**self.filtered_error(), **self.limits(), **self.robust()}
 
 
-class Theorem3Controller(GainedController):
+class Theorem3Controller(MimoController):
     """
     Direct adaptive controller of Theorem 3 for the MIMO plant (30) with g known.
 
@@ -118,51 +111,17 @@ class Theorem3Controller(GainedController):
         self._bracket = np.empty(n)
         self._effort = np.empty(self._m)
         self._u = np.empty(self._m)
-        self.internal_names = (tuple(f'e_{i}' for i in range(1, n + 1))
-                               + tuple(f'r_{i}' for i in range(1, n + 1))
-                               + tuple(f'f_hat_{i}' for i in range(1, n + 1))
-                               + ('weight_norm_f',))
-        self._adaptive = (self._weights,)
-        self._adopt(gains)
+        self._adopt_mimo(gains)
 
     def _install(self, gains: Theorem3Gains, swapping: bool) -> None:
-        n = self._n
-        for name in ('kv', 'lambdas'):
-            value = getattr(gains, name)
-            if isinstance(value, tuple) and len(value) not in (1, n):
-                reason = ('the number of outputs cannot change via set_gains (build a new '
-                          'controller)' if swapping else
-                          f'the network has 2n = {2 * n} inputs (give a scalar or n entries)')
-                raise ValueError(f'{name} has {len(value)} entries but this controller has '
-                                 f'n = {n} outputs; {reason}')
-        kv = diagonal('kv', gains.kv, n)
-        error = MimoFilteredError(diagonal('lambdas', gains.lambdas, n))
-        low, high = limit_arrays(gains.effort_min, gains.effort_max, self._m)
-        install_adaptation(gains, {'adaptation_gain': self._weights})
+        kv, _, error, low, high = self._mimo_terms(gains, swapping)
         self._gains, self._kv, self._error, self._low, self._high = (
             gains, kv, error, low, high)
-
-    @property
-    def weights(self) -> np.ndarray:
-        """W, shape (N, n) (a copy)."""
-        return self._weights.weights
-
-    weights_f = weights
 
     @property
     def network(self) -> RBFNetwork:
         """Return the network of f^."""
         return self._network
-
-    @property
-    def n_outputs(self) -> int:
-        """Return the number of outputs n (reference rows)."""
-        return self._n
-
-    @property
-    def n_inputs(self) -> int:
-        """Return the number of effort entries m."""
-        return self._m
 
     #: Order of the reference the law needs: columns z1d, z1d', z1d''.
     order = 2
@@ -177,12 +136,8 @@ class Theorem3Controller(GainedController):
         the limits. Also refused (`NonFiniteInput`, the weights unchanged): g(z) not finite or
         g g^T singular; a g(z) that is not (n, m) is a ValueError.
         """
-        dt = check_dt(dt)
         n = self._n
-        z = as_state('state', state, (2 * n,))
-        ref = as_reference(reference, n, 3)
-        e, e_dot = self._error.errors(z, ref)
-        r = self._error.filtered(e, e_dot)
+        dt, z, ref, e, e_dot, r = self._tracking(dt, state, reference)
         products = self._weights.evaluate(z)  # f^ = W^T phi (n entries), |phi|^2
         f_hat = products[:n]
         g = np.asarray(self._input_gain(z), dtype=float)
