@@ -79,8 +79,8 @@ def test_every_law_implements_the_protocol(law):
 @pytest.mark.parametrize('law', choices.LAWS)
 def test_the_registry_builds_each_law_from_its_own_parameters_only(law):
     # validate returns the law's parameters only: a builder reading another law's would fail.
-    plant = {'theorem3': 'two_link', 'model_free': 'two_link', 'lqr': 'mems'}.get(law,
-                                                                                'benchmark')
+    plants = {'theorem3': 'two_link', 'model_free': 'two_link', 'lqr': 'mems'}
+    plant = plants.get(law, 'benchmark')
     values = parameters.validate(parameters.CONTROLLER, {'law': law, 'plant': plant})
     assert set(values) == set(factory.REGISTRY[law].parameters)
     controller = factory.make_controller(values, make_plant(plant))
