@@ -833,11 +833,17 @@ def test_reference_killed_the_controller_holds_its_last_point(
     probe.spin_until(lambda: 'no valid reference' in getattr(
         probe.status('controller', killed), 'message', ''), 'the trip on /diagnostics', 5.0)
     status = probe.status('controller', killed)
-    # The point held is one of the last the probe has: a SIGKILL between two readers' copies
-    # of a message can leave either reader one message behind the other.
+    # The point held is one the reference published within the second before the kill: the
+    # controller's last, which can lag the probe's by the controller's own stall (a SIGKILL
+    # takes what its DDS threads had not read yet with it).
     said = re.search(r'y_d = \[([^\]]*)\]', status.message).group(1)
-    probe.spin_until(lambda: said in ['%g' % m.points[-1].positions[0] for m in references[-5:]],
-                     'the held point in %r' % status.message, 5.0)
+
+    def published() -> list:
+        return ['%g' % m.points[-1].positions[0]
+                for m in stamped_after(references, killed_ns - 1_000_000_000)]
+
+    probe.spin_until(lambda: said in published(), 'the held point in %r among the last second '
+                     "of the reference's points" % status.message, 5.0)
     held = float(said)
     probe.spin_until(lambda: time.monotonic() - killed > REFERENCE_OUTAGE_S,
                      'the outage', REFERENCE_OUTAGE_S + 1.0)  # the fault itself

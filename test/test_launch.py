@@ -141,3 +141,14 @@ def test_config_by_name_is_found_in_the_share(launch_module, monkeypatch, tmp_pa
     monkeypatch.chdir(tmp_path)
     assert launch_module.scenario_file('two_link.yaml') == str(share / 'config' /
                                                                'two_link.yaml')
+
+
+def test_the_ros2_control_stand_in_launches_in_wall_time(launch_module):
+    """``config:=ros2_control/two_link.yaml realtime:=true``: the arm's nodes, timer-driven."""
+    config = ROOT / 'config' / 'ros2_control' / 'two_link.yaml'
+    nodes = launch_module.loop_nodes({'config': str(config), 'realtime': 'true', **_UNSET})
+    by_name = {node.kwargs['name']: node.kwargs for node in nodes}
+    assert set(by_name) == {'controller', 'reference', 'two_link_sim'}
+    assert by_name['controller']['parameters'] == [str(config), {
+        'use_sim_time': False, 'trigger': 'timer'}]
+    assert by_name['two_link_sim']['parameters'] == [str(config), {'lockstep': False}]

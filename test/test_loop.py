@@ -920,3 +920,47 @@ def test_a_reference_without_points_is_refused_not_raised():
     loop, out = make_loop()
     loop.on_reference(cdr.TrajectorySample(0, 0, ('x',), (), ()), 0, 0)
     assert loop.rejected_messages['reference'] == 1
+
+
+class CommandOutputs(Outputs):
+    """The node's side with effort_output float64_multi_array: the commands' data."""
+
+    def publish_effort(self) -> None:
+        self.efforts.append(cdr.float64_multi_array(bytes(self.loop.effort_out.buffer)))
+
+
+@pytest.mark.parametrize('sim_time', [False, True], ids=['wall-time', 'clock-gazebo'])
+def test_a_robot_command_loop_follows_a_trajectory_and_trips_to_the_safe_effort(sim_time):
+    """
+    Float64MultiArray out, joint names in, a planner's trajectory: in wall time and on /clock.
+
+    The watchdog behaves as with the stamped effort: with no state for the timeout the safe
+    effort (zero, in the limits) goes out as a command.
+    """
+    values = dict(load_scenario(Path(__file__).resolve().parents[1] / 'config' / 'ros2_control'
+                                / 'two_link.yaml').controller)
+    outputs = CommandOutputs()
+    loop = ControllerLoop(values, sim_time, outputs, now_ns=0)
+    outputs.loop = loop
+    trajectory = cdr.TrajectorySample(0, 0, ('joint2', 'joint1'), (
+        ((0.6, 0.2), (0.0, 0.0), (), ()), ((0.4, 0.1), (0.0, 0.0), (), ())),
+        (200_000_000, 400_000_000))
+    names = ('gripper', 'joint2', 'joint1')
+    t_ns = 0
+    for k in range(300):
+        loop.on_state(cdr.JointStateSample(t_ns // NS_PER_S, t_ns % NS_PER_S, names,
+                                           (0.0, 0.5236, 0.0), (0.0, 0.0, 1.0), ()), t_ns, t_ns)
+        if k == 0:
+            loop.on_reference(trajectory, t_ns, t_ns)
+        loop.on_timer(t_ns, t_ns)
+        t_ns += PERIOD_NS
+    assert loop.rejected_messages == {'state': 0, 'reference': 0}
+    assert len(outputs.efforts) == 300 and all(len(e) == 2 for e in outputs.efforts)
+    assert loop.trajectory is not None
+    while not loop.watch_inputs.stale():
+        loop.on_timer(t_ns, t_ns)
+        t_ns += PERIOD_NS
+        if sim_time and t_ns > 10 * TIMEOUT_NS:
+            break  # on /clock the loop waits: nothing is integrated without an effort
+    if not sim_time:
+        assert outputs.efforts[-1] == (0.0, 0.0)
