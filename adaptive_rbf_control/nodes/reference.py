@@ -15,6 +15,7 @@ the stamp; in lockstep it is the samples of several steps.
 The design notes are in ``docs/DESIGN.md``.
 """
 
+import os
 import sys
 from typing import Dict, List, Optional
 
@@ -62,6 +63,8 @@ class ReferenceNode(Node):
                                                 ros_common.PUBLISHER_QOS)
         self._start_ns: Optional[int] = None  # wall time: when t = 0
         self._loop_sub = None  # wall time, start_with_loop: until the loop's first tick
+        # Kept with the MultiThreadedExecutor (docs/DESIGN.md, "The reference node").
+        self._drop_loop_sub = os.environ.get(ros_common.EXECUTOR_VARIABLE, 'events') != 'multi'
         self._period_ns = timebase.period_ns(values['rate_hz'])
         # Whole periods, at least one: the next step's sample is always out.
         self._horizon_ns = self._period_ns * max(1, round(
@@ -152,7 +155,7 @@ class ReferenceNode(Node):
                     self._publish(now_ns, 0)
                 return
             self._start_ns = now_ns
-        elif self._loop_sub is not None:
+        elif self._loop_sub is not None and self._drop_loop_sub:
             # Here rather than in its own callback, which the executor is still running.
             self.destroy_subscription(self._loop_sub)
             self._loop_sub = None
