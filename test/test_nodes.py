@@ -157,7 +157,14 @@ def test_defaults_loop_runs_and_stops_cleanly(node_processes, probe):
     timing = [dict(zip(names, msg.position)) for msg in probe.internals[-100:]]
     assert all(0.0 < t['publish_time'] < t['compute_time'] for t in timing)
     assert all(t['compute_cpu_time'] > 0.0 for t in timing)
-    assert abs(probe.latest('e')) < 0.5, 'the default loop does not track y_d = sin(2 pi t)'
+    # On failure, what the loop did (seen once in a fresh-clone suite run: e = -1.7 after 500
+    # ticks, never alone): e over the ticks, and the nodes' logs.
+    assert abs(probe.latest('e')) < 0.5, (
+        'the default loop does not track y_d = sin(2 pi t): e every 50 ticks %s\n--- controller:'
+        '\n%s\n--- siso_sim:\n%s\n--- reference:\n%s' % (
+            ['%.3g' % dict(zip(names, m.position))['e'] for m in probe.internals[::50]],
+            controller.stderr()[-2000:], simulator.stderr()[-2000:],
+            reference.stderr()[-1000:]))
     assert probe.efforts[-1].name == ['u'] and len(probe.efforts[-1].effort) == 1
     assert probe.states[-1].name == ['x']
     probe.spin_until(lambda: probe.controller_status() is not None, 'diagnostics', 5.0)
