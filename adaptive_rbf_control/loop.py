@@ -683,7 +683,7 @@ class ControllerLoop:
             # The simulator is still waiting for this stamp's effort: send it again.
             self._outputs.publish_effort()
         elif (self.sim_time or self.references.point is not None or self.hold.armed
-              or self.trajectory is not None or self._next_trajectory is not None):
+              or self._follows_trajectory):
             self._compute_on_state(now_ns)
 
     def on_reference(self, msg: cdr.TrajectorySample, clock_ns: int, now_ns: int) -> None:
@@ -743,6 +743,11 @@ class ControllerLoop:
         self._fed('reference', now_ns)
         self._next_trajectory = (clock_ns if stamp_ns == 0 else stamp_ns, offsets, points)
 
+    @property
+    def _follows_trajectory(self) -> bool:
+        """Tell whether a planner's trajectory is followed, or waits for its start."""
+        return self.trajectory is not None or self._next_trajectory is not None
+
     def _following(self, t_ns: int) -> np.ndarray:
         """Return y_d^(0..order) at ``t_ns`` of the trajectory followed, or of the samples."""
         pending = self._next_trajectory
@@ -783,7 +788,7 @@ class ControllerLoop:
         t_ns = self.state_ns
         reference = self.references.held.get(t_ns) if self.sim_time else None
         if reference is None:
-            if self.sim_time and self.trajectory is None and self._next_trajectory is None:
+            if self.sim_time and not self._follows_trajectory:
                 return
             reference = self._reference_at(t_ns)
         dt = self.clock.tick(t_ns)
@@ -800,7 +805,7 @@ class ControllerLoop:
         started_ns, started_cpu_ns = time.perf_counter_ns(), time.thread_time_ns()
         if not self.sim_time:
             self._own_stall(now_ns)
-        following = self.trajectory is not None or self._next_trajectory is not None
+        following = self._follows_trajectory
         if following:
             self._fed('reference', now_ns)  # a trajectory is valid to its end, and held after
         if self.watch(now_ns):

@@ -367,9 +367,11 @@ class ScenarioRun:
     def __init__(self, scenario: Scenario, config: Path, duration_s: float, realtime: bool,
                  record: Optional[str], options: Optional[Dict[str, str]] = None) -> None:
         self.scenario = scenario
-        self.options = {name: json.dumps(value) for name, value in (options or {}).items()}
-        loop_priority = (options or {}).get('thread_priority', (
-            scenario.controller['thread_priority'] if realtime else LOCKSTEP_PRIORITY))
+        options = dict(options or {})
+        if not realtime:
+            options.setdefault('thread_priority', LOCKSTEP_PRIORITY)
+        self.options = {name: json.dumps(value) for name, value in options.items()}
+        loop_priority = options.get('thread_priority', scenario.controller['thread_priority'])
         #: This process: SCHED_FIFO below the loop (a measuring instrument that must not
         #: lose messages under load, nor delay a tick).
         self.watch_priority = max(0, loop_priority - WATCH_PRIORITY_BELOW)
@@ -398,9 +400,7 @@ class ScenarioRun:
     def _commands(self) -> Dict[str, List[str]]:
         sim_time = 'false' if self.realtime else 'true'
         simulator = self.scenario.simulator_name
-        options = dict(self.options)
-        if not self.realtime:
-            options.setdefault('thread_priority', LOCKSTEP_PRIORITY)
+        options = self.options
         return {
             'controller': node_command(NODE_MODULES['controller'], self.config, {
                 'use_sim_time': sim_time, 'trigger': 'timer' if self.realtime else 'state',

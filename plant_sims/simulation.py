@@ -168,9 +168,9 @@ class SimulationLoop:
             self._outputs.log('error', 'effort refused: %s (%d so far)' % (
                 problem, self.rejected_efforts))
 
-    def _effort_of(self, msg: cdr.JointStateSample, now_ns: int) -> Optional[np.ndarray]:
-        """Return the message's effort, or None (counted, and say why) if it does not fit."""
-        problem = self._effort_check.problem(msg.name, msg.effort)
+    def _effort_of(self, names, effort, now_ns: int) -> Optional[np.ndarray]:
+        """Return ``effort`` (of ``names``), or None (counted, and say why) if it does not fit."""
+        problem = self._effort_check.problem(names, effort)
         if problem is not None:
             self.refuse(problem, now_ns)
             return None
@@ -179,7 +179,7 @@ class SimulationLoop:
             self._outputs.log('info', 'effort again after %.3f s without: applying it' % (
                 episode_ns / timebase.NS_PER_S))
             self._outputs.report()
-        return np.array(msg.effort)
+        return np.array(effort)
 
     def _advance(self, effort: np.ndarray) -> bool:
         """Integrate one period; on leaving the valid region, stop the simulation."""
@@ -198,13 +198,13 @@ class SimulationLoop:
         if self.lockstep:
             if msg.sec * timebase.NS_PER_S + msg.nanosec != self.simulator.t_ns:
                 return  # an effort for an earlier step, sent again
-            effort = self._effort_of(msg, now_ns)
+            effort = self._effort_of(msg.name, msg.effort, now_ns)
             if effort is None or not self._advance(effort):
                 return
             self._applied[self._input_slots] = effort
             self._publish_step(now_ns)
             return
-        effort = self._effort_of(msg, now_ns)
+        effort = self._effort_of(msg.name, msg.effort, now_ns)
         if effort is None:
             return
         self._take(effort, msg.sec * timebase.NS_PER_S + msg.nanosec, now_ns)
@@ -218,8 +218,7 @@ class SimulationLoop:
         """
         if self.failed:
             return
-        effort = self._effort_of(cdr.JointStateSample(0, 0, self.plant.input_names, (), (),
-                                                      values), now_ns)
+        effort = self._effort_of(self.plant.input_names, values, now_ns)
         if effort is not None:
             self._take(effort, self._published_ns, now_ns)
 
