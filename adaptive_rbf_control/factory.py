@@ -21,7 +21,7 @@ from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple
 from adaptive_rbf_control import parameters
 from adaptive_rbf_control.baselines import linearise, LQRController, PIDController, PIDGains
 from adaptive_rbf_control.laws import (Controller, ModelFreeController, ModelFreeGains,
-                                       Theorem1Controller, Theorem1Gains,
+                                       RobotRegressor, Theorem1Controller, Theorem1Gains,
                                        Theorem2Controller, Theorem2Gains, Theorem3Controller,
                                        Theorem3Gains)
 from adaptive_rbf_control.rbf import RBFNetwork
@@ -152,13 +152,19 @@ def _network_inputs(plant: PlantModel) -> int:
     return plant.relative_degree * plant.n_outputs
 
 
-def _network(params: dict, plant: PlantModel, of_g: bool = False) -> RBFNetwork:
-    """Return the f network, or (``of_g``) the g network: seed + 1, own normalisation."""
-    inputs = _network_inputs(plant)
+def _network(params: dict, plant: PlantModel, of_g: bool = False,
+             inputs: Optional[int] = None) -> RBFNetwork:
+    """
+    Return the f network, or (``of_g``) the g network: seed + 1, own normalisation.
+
+    ``inputs``: a network on the first ``inputs`` coordinates of the box only (the model-free
+    law's on q of z = (q, q')), seed + 1.
+    """
+    count = _network_inputs(plant)
+    box = [_per(params[key], count, key)[:inputs]
+           for key in ('rbf.centre_low', 'rbf.centre_high', 'rbf.width')]
     return RBFNetwork.random(
-        params['rbf.neurons'], _per(params['rbf.centre_low'], inputs, 'rbf.centre_low'),
-        _per(params['rbf.centre_high'], inputs, 'rbf.centre_high'),
-        _per(params['rbf.width'], inputs, 'rbf.width'), seed=params['rbf.seed'] + int(of_g),
+        params['rbf.neurons'], *box, seed=params['rbf.seed'] + int(of_g or inputs is not None),
         normalised=params['rbf.normalised_g' if of_g else 'rbf.normalised'])
 
 
@@ -247,12 +253,17 @@ def make_reference(params: dict, plant: PlantModel):
                                params['duration_s'], order=order)
 
 
-def _adaptive_gains(params: dict, plant: PlantModel) -> dict:
-    """Return the gains fields every adaptive law takes: kv, the lambdas, limits, leakage."""
+def _filtered_error_gains(params: dict, plant: PlantModel) -> dict:
+    """Return the gains fields every network law takes: kv, the lambdas, F, the limits."""
     low, high = _effort_limits(params, plant)
     return {'kv': params['kv'], 'lambdas': tuple(params['lambda']), 'effort_min': low,
-            'effort_max': high, 'robust_modification': params['robust_modification'],
-            'sigma': params['sigma']}
+            'effort_max': high}
+
+
+def _adaptive_gains(params: dict, plant: PlantModel) -> dict:
+    """Return the gains fields every paper's law takes: `_filtered_error_gains`, leakage."""
+    return {**_filtered_error_gains(params, plant),
+            'robust_modification': params['robust_modification'], 'sigma': params['sigma']}
 
 
 def _siso_gains(params: dict, plant: PlantModel) -> dict:
@@ -267,8 +278,8 @@ def _siso_gains(params: dict, plant: PlantModel) -> dict:
     return _adaptive_gains(params, plant)
 
 
-def _initial_weights(params: dict, network: RBFNetwork, outputs: int = 1) -> np.ndarray:
-    """Return W(0): every weight ``rbf.initial_weight``, shape (N,) or (N, outputs)."""
+def _initial_weights(params: dict, network, outputs: int = 1) -> np.ndarray:
+    """Return W(0) of a network (or regressor): every weight ``rbf.initial_weight``."""
     shape = (network.n_neurons,) if outputs == 1 else (network.n_neurons, outputs)
     return np.full(shape, params['rbf.initial_weight'])
 
@@ -301,16 +312,10 @@ def _theorem3(params: dict, plant: PlantModel) -> Theorem3Controller:
 
 def _model_free(params: dict, plant: PlantModel) -> ModelFreeController:
     gains = controller_gains(params, plant)
-    network_z = _network(params, plant)
-    n = plant.n_outputs
-    network_q = RBFNetwork.random(
-        params['rbf.neurons'], _per(params['rbf.centre_low'], 2 * n, 'rbf.centre_low')[:n],
-        _per(params['rbf.centre_high'], 2 * n, 'rbf.centre_high')[:n],
-        _per(params['rbf.width'], 2 * n, 'rbf.width')[:n], seed=params['rbf.seed'] + 1,
-        normalised=params['rbf.normalised'])
-    regressor_size = (2 * n + 1) * params['rbf.neurons']
-    return ModelFreeController(gains, network_q, network_z, initial_weights=np.full(
-        (regressor_size, n), params['rbf.initial_weight']))
+    regressor = RobotRegressor(_network(params, plant, inputs=plant.n_outputs),
+                               _network(params, plant))
+    return ModelFreeController(gains, regressor, initial_weights=_initial_weights(
+        params, regressor, plant.n_outputs))
 
 
 def _pid_gains(params: dict, plant: PlantModel) -> PIDGains:
@@ -333,9 +338,8 @@ register(Law('theorem3', lambda params, plant: Theorem3Gains(
     adaptation_gain=params['F'], **_adaptive_gains(params, plant)), _theorem3,
     model_state=True, outputs='mimo'))
 register(Law('model_free', lambda params, plant: ModelFreeGains(
-    kv=params['kv'], lambdas=tuple(params['lambda']), adaptation_gain=params['F'],
-    kappa=params['kappa'], kz=params['kz'], weight_bound=params['weight_bound'],
-    effort_min=_effort_limits(params, plant)[0], effort_max=_effort_limits(params, plant)[1]),
+    adaptation_gain=params['F'], kappa=params['kappa'], kz=params['kz'],
+    weight_bound=params['weight_bound'], **_filtered_error_gains(params, plant)),
     _model_free, model_state=True, outputs='mimo'))
 register(Law('pid', _pid_gains, lambda params, plant: PIDController(
     controller_gains(params, plant)), model_state=False))

@@ -16,8 +16,8 @@ from pathlib import Path
 
 from adaptive_rbf_control import metrics
 from adaptive_rbf_control.config import load_scenario
-from adaptive_rbf_control.laws import ModelFreeController, ModelFreeGains, NonFiniteInput
-from adaptive_rbf_control.laws.model_free import RobotRegressor
+from adaptive_rbf_control.laws import (ModelFreeController, ModelFreeGains, NonFiniteInput,
+                                       RobotRegressor)
 from adaptive_rbf_control.offline import run_offline
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
@@ -38,7 +38,7 @@ def networks(seed=4):
 def make(**changes):
     gains = {'kv': [3.0, 4.0], 'lambdas': [2.0, 5.0], 'adaptation_gain': 7.0, 'kappa': 0.0}
     gains.update(changes)
-    return ModelFreeController(ModelFreeGains(**gains), *networks())
+    return ModelFreeController(ModelFreeGains(**gains), RobotRegressor(*networks()))
 
 
 Z = np.array([0.1, -0.2, 0.3, 0.05])

@@ -5,7 +5,8 @@ Beyond the paper: `ModelFreeController`, a MIMO law for robots that needs no mod
 """
 
 from adaptive_rbf_control.laws.common import NonFiniteInput, StepResult
-from adaptive_rbf_control.laws.model_free import ModelFreeController, ModelFreeGains
+from adaptive_rbf_control.laws.model_free import (ModelFreeController, ModelFreeGains,
+                                                  RobotRegressor)
 from adaptive_rbf_control.laws.protocol import Controller, GainedController, Gains
 from adaptive_rbf_control.laws.theorem1 import Theorem1Controller, Theorem1Gains
 from adaptive_rbf_control.laws.theorem2 import Theorem2Controller, Theorem2Gains
@@ -17,6 +18,7 @@ __all__ = [
     'Gains',
     'ModelFreeController',
     'ModelFreeGains',
+    'RobotRegressor',
     'NonFiniteInput',
     'StepResult',
     'Theorem1Controller',

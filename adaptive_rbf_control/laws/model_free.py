@@ -3,11 +3,12 @@ A MIMO law that needs no model of the robot: the filtered-error neural network c
 
 Beyond the paper (whose MIMO law, Theorem 3, takes g = M(q)^-1 as known): the controller of
 Lewis, Yesildirek and Liu (1996) for a robot M(q) q'' + V_m(q, q') q' + G(q) = tau, with the
-RBF regressor of Ge, Lee and Harris (1998). Built from its gains and two RBF networks::
+RBF regressor of Ge, Lee and Harris (1998). Built from its gains and the regressor of two RBF
+networks::
 
     controller = ModelFreeController(ModelFreeGains(kv=30.0, lambdas=20.0,
                                                     adaptation_gain=20.0, kappa=0.1),
-                                     network_q, network_z)
+                                     RobotRegressor(network_q, network_z))
     result = controller.step(t, dt, z, reference)      # z = (q, q'), reference (n, 3)
 
 The derivation and the proof's steps are in docs/DESIGN.md, "A MIMO law without a model".
@@ -18,8 +19,8 @@ import math
 from typing import Sequence
 
 from adaptive_rbf_control.laws.common import (
-    checked_weights, clip_effort, finite_number, leakage, NetworkWeights, NonFiniteInput, norm,
-    StepResult)
+    all_finite, checked_weights, clip_effort, finite_number, leakage, NetworkWeights,
+    NonFiniteInput, norm, StepResult)
 from adaptive_rbf_control.laws.protocol import MimoController, MimoGains
 from adaptive_rbf_control.rbf import RBFNetwork
 import numpy as np
@@ -141,8 +142,8 @@ class ModelFreeController(MimoController):
     ----------
     gains : ModelFreeGains
         Gains.
-    network_q, network_z : RBFNetwork
-        The bases of the regressor (`RobotRegressor`): on q (n inputs), on (q, q') (2n).
+    regressor : RobotRegressor
+        psi, from its bases on q (n inputs) and on (q, q') (2n).
     initial_weights : array_like, shape ((2n + 1) N, n), optional
         W(0); zeros by default.
 
@@ -167,11 +168,11 @@ class ModelFreeController(MimoController):
     #: Order of the reference the law needs: columns q_d, q_d', q_d''.
     order = 2
 
-    def __init__(self, gains: ModelFreeGains, network_q: RBFNetwork, network_z: RBFNetwork,
+    def __init__(self, gains: ModelFreeGains, regressor: RobotRegressor,
                  initial_weights: np.ndarray | None = None) -> None:
         self._checked(gains)
-        self._regressor = regressor = RobotRegressor(network_q, network_z)
-        n = self._n = self._m = network_q.n_inputs
+        self._regressor = regressor
+        n = self._n = self._m = regressor.n_inputs // 4
         self._weights = NetworkWeights(regressor, checked_weights(
             'initial_weights', initial_weights, (regressor.n_neurons, n)))
         self._x = np.empty(4 * n)
@@ -213,7 +214,7 @@ class ModelFreeController(MimoController):
         r_norm = norm(r)
         if gains.kz:
             effort += gains.kz * (self._weights.norm + gains.weight_bound) * r
-        if not np.isfinite(effort).all():
+        if not all_finite(effort):
             raise NonFiniteInput(f'effort tau = {effort} is not finite')
         leak = leakage('e_modification', gains.kappa, r_norm)
         # NetworkWeights integrates W' = -F (psi s^T + c (W - W0)): s = -r is F psi r^T.
