@@ -19,6 +19,7 @@ import ctypes
 import errno
 import gc
 import os
+from pathlib import Path
 from typing import List, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 #: How to allow what the system refused, as controller_manager's documentation says it.
@@ -31,12 +32,15 @@ HOW_TO_ALLOW = (
 CAP_SYS_NICE = 23
 #: mlockall's flags (Linux): the pages mapped now and every page mapped later.
 MCL_CURRENT, MCL_FUTURE = 1, 2
+#: The kernel's budget for real-time threads: each CPU runs them at most runtime us of every
+#: period us (Linux's RT throttling; runtime -1: no limit).
+RT_BUDGET_FILES = ('/proc/sys/kernel/sched_rt_runtime_us', '/proc/sys/kernel/sched_rt_period_us')
 #: How the collector runs, by ``ADAPTIVE_RBF_GC`` (for comparisons): between callbacks after
 #: freezing start-up (default), Python's own after freezing, or Python's own untouched.
 GC_VARIABLE = 'ADAPTIVE_RBF_GC'
 GC_MODES = ('slack', 'freeze', 'python')
 
-__all__ = ['apply', 'fifo_allowed', 'GC_MODES', 'GC_VARIABLE', 'HOW_TO_ALLOW', 'Options',
+__all__ = ['apply', 'budget', 'fifo_allowed', 'GC_MODES', 'GC_VARIABLE', 'HOW_TO_ALLOW', 'Options',
            'Outcome', 'Pauses', 'threads']
 
 
@@ -90,6 +94,25 @@ def fifo_allowed(priority: int) -> bool:
         return resource.getrlimit(resource.RLIMIT_RTPRIO)[0] >= priority
     except (OSError, StopIteration, ValueError, AttributeError):
         return False
+
+
+def budget(files: Sequence[str] = RT_BUDGET_FILES) -> Optional[str]:
+    """
+    Return what the kernel's RT throttling allows FIFO threads per CPU, or None if no limit.
+
+    Once the FIFO threads on a CPU have run ``runtime`` of a ``period``, the kernel stops them
+    all for the rest of that period (``period - runtime``: 50 ms by default): a loop near the
+    budget sees stalls of that length (docs/DESIGN.md, "Real time").
+    """
+    try:
+        runtime, period = (int(Path(name).read_text()) for name in files)
+    except (OSError, ValueError):
+        return None
+    if runtime < 0 or period <= 0:
+        return None
+    return ('the kernel runs FIFO threads at most %g ms of every %g ms per CPU, then stops '
+            'them for %g ms (kernel.sched_rt_runtime_us)' % (
+                runtime / 1000.0, period / 1000.0, (period - runtime) / 1000.0))
 
 
 def threads() -> List[int]:
@@ -182,6 +205,9 @@ def apply(options: Options, tids: Optional[Sequence[int]] = None) -> Outcome:
         if problem is None:
             applied.append('SCHED_FIFO priority %d on %d threads' % (
                 options.thread_priority, len(tids)))
+            limit = budget()
+            if limit is not None:
+                applied.append(limit)
         else:
             refused.append(problem)
     return Outcome(tuple(applied), tuple(refused))

@@ -90,6 +90,7 @@ def test_fifo_affinity_and_locked_memory_on_every_thread():
     assert seen['policies'] == [os.SCHED_FIFO] and seen['priorities'] == [50]
     assert seen['affinity'] == [cpu]
     assert 'memory locked' in seen['applied']
+    assert realtime.budget() is None or realtime.budget() in seen['applied']
 
 
 @pytest.mark.skipif(shutil.which('setpriv') is None, reason='needs setpriv (util-linux)')
@@ -113,6 +114,21 @@ def test_an_unknown_cpu_is_refused_with_the_cpus_allowed():
     seen = _apply_in_child(realtime.Options(0, (usable[-1] + 1,), False))
     assert seen['affinity'] == usable
     assert 'not available' in seen['refused'][0] and str(usable) in seen['refused'][0]
+
+
+@pytest.mark.parametrize('runtime, period, said', [
+    ('950000', '1000000', 'at most 950 ms of every 1000 ms per CPU, then stops them for 50 ms'),
+    ('-1', '1000000', None),
+    ('oops', '1000000', None),
+])
+def test_the_kernels_rt_budget_is_said(tmp_path, runtime, period, said):
+    """The RT throttling budget is said (the stall it makes is its period - runtime)."""
+    files = (tmp_path / 'runtime', tmp_path / 'period')
+    for name, value in zip(files, (runtime, period)):
+        name.write_text(value + '\n')
+    text = realtime.budget(files)
+    assert text is None if said is None else said in text
+    assert realtime.budget((tmp_path / 'missing', files[1])) is None
 
 
 def test_priority_zero_leaves_the_scheduling_alone():
