@@ -25,6 +25,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- rosdep's mcap-ros2-support is a pip rule; pip brings mcap (with lz4, zstandard). -->
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>launch</exec_depend>

@@ -23,7 +23,7 @@ setup(
     maintainer_email='adaptive-rbf-control@example.com',
     description='Direct adaptive RBF neural control (Kar and Behera 2009) as ROS 2 loops.',
     license='Apache-2.0',
-    extras_require={'test': ['pytest']},
+    extras_require={'test': ['pytest'], 'dask': ['distributed']},
     entry_points={
         'console_scripts': [
             'controller = adaptive_rbf_control.nodes.controller:main',
@@ -32,6 +32,7 @@ setup(
             'scenario = adaptive_rbf_control.scenario:main',
             'replay = adaptive_rbf_control.replay.cli:main',
             'paper = adaptive_rbf_control.paper:main',
+            'sweep = adaptive_rbf_control.sweep.cli:main',
             'siso_sim = plant_sims.sim_node:siso_main',
             'mems_sim = plant_sims.sim_node:mems_main',
             'two_link_sim = plant_sims.sim_node:two_link_main',

@@ -13,6 +13,7 @@ That is the order of the lockstep loop (simulator -> state -> controller -> effo
 simulator), so an offline run and a lockstep run over DDS give the same numbers.
 """
 
+from array import array
 import dataclasses
 from dataclasses import dataclass, field
 import math
@@ -127,10 +128,10 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
     report_every = max(1, int(round(progress_every_s * timebase.NS_PER_S / nominal_ns)))
 
     names = tuple(controller.internal_names)
-    output_index = plant.output_index
-    # Rows kept as Python sequences and made arrays once at the end: a numpy row assignment
-    # per series and tick would cost more than the plant's integration.
-    times, states, outputs, desired, efforts, internals = [], [], [], [], [], []
+    # Rows appended to flat arrays of doubles and made numpy arrays once at the end: a numpy
+    # row assignment per series and tick would cost more than the plant's integration, and
+    # lists of rows keep every float alive as an object. The outputs are columns of the states.
+    times, states, desired, efforts, internals = (array('d') for _ in range(5))
     previous_ns = None
     for k in range(steps):
         t_ns = simulator.t_ns
@@ -144,20 +145,19 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
                                  controller_input(measured), sample)
         previous_ns = t_ns
         applied = result.effort.tolist()
-        values = measured.tolist()
         times.append(now)
-        states.append(values)
-        outputs.append([values[i] for i in output_index])
-        desired.append(sample[:, 0].tolist())
-        efforts.append(applied)
-        internals.append(result.internals)
+        states.extend(measured.tolist())
+        desired.extend(sample[:, 0].tolist())
+        efforts.extend(applied)
+        internals.extend(result.internals)
         simulator.advance(applied)
         if progress is not None and (k + 1) % report_every == 0:
             progress(timebase.seconds(simulator.t_ns))
-    t, output, reference_values, effort, internal_values, state = (
+    t, reference_values, effort, internal_values, state = (
         np.array(rows, dtype=float).reshape(steps, width) for rows, width in (
-            (times, 1), (outputs, plant.n_outputs), (desired, plant.n_outputs),
-            (efforts, plant.n_inputs), (internals, len(names)), (states, plant.n_states)))
+            (times, 1), (desired, plant.n_outputs), (efforts, plant.n_inputs),
+            (internals, len(names)), (states, plant.n_states)))
+    output = state[:, list(plant.output_index)]
     return RunResult(scenario=scenario.name, law=scenario.controller['law'], t=t[:, 0],
                      output=output, reference=reference_values, effort=effort,
                      internals=internal_values,
@@ -165,16 +165,27 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
                      state_names=tuple(plant.state_names))
 
 
+def disturbance_events(scenario) -> list:
+    """Return (time, label) of the scenario's output disturbances, for the figures."""
+    sim = scenario.simulator
+    return [(time, '%s %g' % (kind, magnitude)) for kind, time, magnitude in zip(
+        sim['disturbance_kinds'], sim['disturbance_times_s'], sim['disturbance_magnitudes'])
+        if kind != 'none']
+
+
 def settling_times(result: RunResult, events: Sequence[float], band: float) -> list:
     """
     Return, for each event time, how long output 0 takes to stay within ``band`` of y_d.
 
     Each event's window ends at the next event, so one disturbance does not count as the
-    previous one's failure to settle.
+    previous one's failure to settle; an event after the run's last tick has None.
     """
     times = []
     ends = list(events[1:]) + [math.inf]
     for start, end in zip(events, ends):
+        if not len(result.t) or start > result.t[-1]:
+            times.append(None)
+            continue
         keep = result.t < end
         target = float(result.reference[np.searchsorted(result.t, start), 0])
         times.append(float(metrics.settling_time(result.t[keep], result.output[keep, 0],

@@ -24,7 +24,8 @@ from typing import List, Optional, Sequence
 
 from adaptive_rbf_control import figures, metrics, timebase
 from adaptive_rbf_control.config import ConfigError, load_scenario, scenario_files
-from adaptive_rbf_control.offline import run_offline, RunResult, summarise
+from adaptive_rbf_control.offline import (
+    disturbance_events, run_offline, RunResult, summarise)
 from adaptive_rbf_control.replay.analyze import to_run_result
 from adaptive_rbf_control.replay.load import load as load_recording
 
@@ -70,14 +71,6 @@ class Progress:
         """End the progress line."""
         if self.tty:
             print(file=sys.stderr)
-
-
-def disturbance_events(scenario) -> list:
-    """Return (time, label) of the scenario's output disturbances, for the figures."""
-    sim = scenario.simulator
-    return [(time, '%s %g' % (kind, magnitude)) for kind, time, magnitude in zip(
-        sim['disturbance_kinds'], sim['disturbance_times_s'], sim['disturbance_magnitudes'])
-        if kind != 'none']
 
 
 def run_recorded(path: Path, out: Path, duration_s: float, label: str) -> RunResult:

@@ -82,7 +82,7 @@ class Reference:
 
         """
         t = float(t)
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise ValueError(f't must be finite (got {t})')
         self._fill(t, self._out)
         return self._out

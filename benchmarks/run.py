@@ -11,9 +11,10 @@ networks), ``callback`` (the controller node's own ``compute_time`` per law, in 
 1000 Hz, per executor, against a bare rclpy timer), ``latency`` (state to effort, trigger=timer
 and trigger=state, against a bare echo), ``lockstep`` (simulated steps per wall second over DDS
 and offline), ``realtime`` (the wall-time loop under CPU load and ROS commands, with and
-without the real-time options, :mod:`benchmarks.realtime`). ``--quick`` runs a shorter version
-(under three minutes). Every figure is a median over repeats, and every ratio is taken between
-runs made back to back in this run.
+without the real-time options, :mod:`benchmarks.realtime`), ``sweep`` (256 loops batched
+against one offline run and a plain numpy script, :mod:`benchmarks.sweep`). ``--quick`` runs a
+shorter version (under three minutes). Every figure is a median over repeats, and every ratio
+is taken between runs made back to back in this run.
 
 The ROS sections start the package's nodes as processes on the current ``ROS_DOMAIN_ID``
 (loopback only: set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, as the Makefile does) and stop
@@ -36,7 +37,7 @@ from benchmarks import compare, core
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-SECTIONS = ('core', 'callback', 'rates', 'latency', 'lockstep', 'realtime')
+SECTIONS = ('core', 'callback', 'rates', 'latency', 'lockstep', 'realtime', 'sweep')
 #: Scenario of the rate, latency and lockstep runs: Example 1 with Theorem 2.
 LOOP_SCENARIO = ROOT / 'config' / 'example1_f_g_unknown.yaml'
 #: Example 1 with Theorem 1, also run offline.
@@ -84,6 +85,7 @@ class Settings:
     realtime_scenarios: Sequence[Path] = REALTIME_SCENARIOS
     realtime_loads: Sequence[str] = ('quiet', 'cpu', 'cpu+ros')
     realtime_gc: bool = True
+    sweep_s: float = 10.0
 
 
 FULL = Settings(ticks=3000, core_repeats=7, loop_repeats=3, window_s=5.0, warmup_s=1.0,
@@ -100,7 +102,7 @@ QUICK = Settings(ticks=1000, core_repeats=3, loop_repeats=1, window_s=2.0, warmu
                  latency_executors=('events',), lockstep_executors=('events',),
                  callback_laws=('theorem1',), lockstep_s=3.0, offline_s=2.0,
                  realtime_s=4.0, realtime_scenarios=(LOOP_SCENARIO,),
-                 realtime_loads=('quiet', 'cpu'), realtime_gc=False)
+                 realtime_loads=('quiet', 'cpu'), realtime_gc=False, sweep_s=2.0)
 
 
 def table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
@@ -430,9 +432,41 @@ def bench_realtime(settings: Settings, directory: Path) -> Section:
          'command answer ms'), rows), verdicts)
 
 
+def bench_sweep(settings: Settings, directory: Path) -> Section:
+    """Measure a sweep's throughput: 256 loops batched against one run and a plain script."""
+    from benchmarks import sweep
+    found = sweep.measure(settings.sweep_s, settings.loop_repeats)
+    single = found['single']
+    rows = [
+        ('plain numpy script (benchmarks/plain.py)', 1, '%.1f' % found['plain'],
+         _x(found['plain'] / single)),
+        ('offline runner, one run (run_offline)', 1, '%.1f' % single, '1.00x'),
+        ('256 loops batched, this process (run_points)', 256, '%.1f' % found['batch'],
+         _x(found['batch'] / single)),
+        ('256 loops batched, local executor, %d processes' % found['workers'], 256,
+         '%.1f' % found['local'], _x(found['local'] / single)),
+    ]
+    ratio = found['local'] / single
+    verdicts = [
+        "sweep of 256 Example 1 loops >= %gx the single run's throughput: %s (%s)" % (
+            sweep.THROUGHPUT_TARGET, _verdict(ratio >= sweep.THROUGHPUT_TARGET), _x(ratio)),
+        'single offline run no slower than the plain numpy script: %s (%s of its speed)' % (
+            _verdict(single >= found['plain']), _x(single / found['plain'])),
+    ]
+    text = ('`python -m benchmarks.sweep --duration %g --repeats %d` (Example 1 with Theorem 1, '
+            '%s, 1 kHz, %g simulated s a run; the 256 points a 16 x 16 grid of kv and lambda, '
+            '`%s`). Throughput: runs x simulated s per wall s; the kinds run in turns, medians '
+            'of %d rounds.' % (settings.sweep_s, settings.loop_repeats, sweep.SCENARIO.name,
+                               settings.sweep_s, ' '.join('--set ' + g for g in sweep.GRID),
+                               settings.loop_repeats))
+    return Section('Sweep throughput', text, table(
+        ('run', 'loops', 'throughput (x real time)', 'x one offline run'), rows), verdicts)
+
+
 RUNNERS: Dict[str, Callable[[Settings, Path], Section]] = {
     'core': bench_core, 'callback': bench_callback, 'rates': bench_rates,
-    'latency': bench_latency, 'lockstep': bench_lockstep, 'realtime': bench_realtime}
+    'latency': bench_latency, 'lockstep': bench_lockstep, 'realtime': bench_realtime,
+    'sweep': bench_sweep}
 
 
 def machine() -> List[str]:

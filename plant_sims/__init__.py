@@ -14,6 +14,7 @@ from types import MappingProxyType
 from typing import Mapping
 
 from plant_sims.base import PlantModel, PlantOutOfRange
+from plant_sims.batch import BatchSimulator
 from plant_sims.benchmark import BenchmarkPlant
 from plant_sims.build import disturbance_specs, make_simulator
 from plant_sims.disturbances import parse_disturbances, SineDisturbance, StepDisturbance
@@ -60,7 +61,7 @@ def make_plant(name: str, **params: float) -> PlantModel:
 
 
 __all__ = [
-    'BenchmarkPlant', 'disturbance_specs', 'make_plant', 'make_simulator', 'MemsActuator',
-    'parse_disturbances', 'PLANTS', 'PlantModel', 'PlantOutOfRange', 'SineDisturbance',
-    'Simulator', 'StepDisturbance', 'TwoLinkArm',
+    'BatchSimulator', 'BenchmarkPlant', 'disturbance_specs', 'make_plant', 'make_simulator',
+    'MemsActuator', 'parse_disturbances', 'PLANTS', 'PlantModel', 'PlantOutOfRange',
+    'SineDisturbance', 'Simulator', 'StepDisturbance', 'TwoLinkArm',
 ]

@@ -8,6 +8,7 @@ from typing import Optional, Sequence, Union
 import numpy as np
 
 ArrayLike = Union[Sequence[float], np.ndarray]
+_FLOAT = np.dtype(float)
 
 
 class PlantOutOfRange(ValueError):
@@ -121,6 +122,99 @@ class PlantModel(ABC):
 
         """
 
+    def rates_columns(self, states: np.ndarray, efforts: np.ndarray) -> np.ndarray:
+        """
+        Return d(state)/dt of B states at once, each state a column (the batch hot path).
+
+        Parameters
+        ----------
+        states : numpy.ndarray, shape (n_states, B)
+            Physical states, one per column (row i holds state entry i of every copy).
+        efforts : numpy.ndarray, shape (n_inputs, B)
+            Efforts, one per column.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_states, B)
+            Column b is `rates(states[:, b], efforts[:, b])`.
+
+        Raises
+        ------
+        NotImplementedError
+            If the plant has no vectorised rates (this default).
+
+        """
+        raise NotImplementedError(
+            f'{self.name}: {type(self).__name__} has no rates_columns, the vectorised rates '
+            'a batch simulation needs')
+
+    def rates_batch(self, states: ArrayLike, efforts: ArrayLike) -> np.ndarray:
+        """
+        Return d(state)/dt of B states at once.
+
+        Parameters
+        ----------
+        states : array_like, shape (B, n_states)
+            Physical states, one per row.
+        efforts : array_like, shape (B, n_inputs)
+            Efforts, one per row.
+
+        Returns
+        -------
+        numpy.ndarray, shape (B, n_states)
+            Row b is `rates(states[b], efforts[b])`.
+
+        Raises
+        ------
+        ValueError
+            If an array has the wrong shape, or the batch sizes differ.
+
+        """
+        states = self._batch(states, self.n_states, 'states')
+        efforts = self._batch(efforts, self.n_inputs, 'efforts', len(states))
+        return self.rates_columns(states.T, efforts.T).T
+
+    def _second_order_kernels(self, stages: Sequence[tuple[np.ndarray, np.ndarray]]
+                              ) -> Optional[tuple[np.ndarray, list]]:
+        """
+        Return in-place kernels of the second half of `rates_columns`, None if there are none.
+
+        Plants whose state is (positions, velocities), with the first half of d(state)/dt the
+        second half of the state, may give them (the batch simulator's specialised RK4).
+
+        Parameters
+        ----------
+        stages : sequence of (states, out) pairs of numpy.ndarray
+            Fixed buffers: states (n_states, B), out (n_states // 2, B), both C-contiguous.
+
+        Returns
+        -------
+        (efforts, kernels) or None
+            efforts: a buffer (n_inputs, B) the caller fills before calling a kernel;
+            kernels[i]: a callable of no arguments that writes into stages[i]'s `out` the
+            rows n_states // 2 onwards of `rates_columns(states, efforts)`, the same doubles
+            (floating-point errors ignored by the caller). The kernels share work buffers.
+
+        """
+        del stages
+        return None
+
+    def _measured_columns(self, states: np.ndarray, efforts: np.ndarray) -> np.ndarray:
+        """
+        Return `measured_batch(states.T, efforts.T)` of valid columns, unchecked (a new array).
+
+        Parameters
+        ----------
+        states : numpy.ndarray, shape (n_states, B)
+            Physical states, one per column.
+        efforts : numpy.ndarray, shape (n_inputs, B)
+            Efforts, one per column.
+
+        """
+        if type(self).measured_batch is PlantModel.measured_batch:
+            return np.array(states.T)
+        return self.measured_batch(states.T, efforts.T)
+
     @abstractmethod
     def drift(self, x: ArrayLike) -> Union[float, np.ndarray]:
         """Return f in controller coordinates: a float (SISO) or an ndarray (n,) (MIMO)."""
@@ -192,15 +286,53 @@ class PlantModel(ABC):
 
         """
         values = self._floats(state, self.n_states, 'state')
-        for name, value in zip(self.state_names, values):
-            if not math.isfinite(value):
-                raise PlantOutOfRange(
-                    f'{self.name}: state {name} = {value} is not finite; every state entry must '
-                    'be a finite number')
+        if not all(map(math.isfinite, values)):
+            for name, value in zip(self.state_names, values):
+                if not math.isfinite(value):
+                    raise PlantOutOfRange(
+                        f'{self.name}: state {name} = {value} is not finite; every state entry '
+                        'must be a finite number')
         self._check_region(values)
 
     def _check_region(self, values: Sequence[float]) -> None:
         """Raise PlantOutOfRange if finite `values` are outside the model's region."""
+
+    def valid_batch(self, states: ArrayLike) -> np.ndarray:
+        """
+        Tell, for each of B states, whether `check_valid` accepts it.
+
+        Parameters
+        ----------
+        states : array_like, shape (B, n_states)
+            Physical states, one per row.
+
+        Returns
+        -------
+        numpy.ndarray of bool, shape (B,)
+            False where `check_valid(states[b])` raises PlantOutOfRange (a non-finite entry or
+            a state outside the valid region); `invalid_reason` gives the message.
+
+        Raises
+        ------
+        ValueError
+            If `states` has the wrong shape.
+
+        """
+        states = self._batch(states, self.n_states, 'states')
+        finite = np.isfinite(states).all(axis=1)
+        region = self._region_batch(states)
+        return finite if region is None else finite & region
+
+    def _region_batch(self, states: np.ndarray) -> Optional[np.ndarray]:
+        """Return, per row of `states` (B, n_states), whether `_check_region` passes; None: all."""
+
+    def invalid_reason(self, state: ArrayLike) -> Optional[str]:
+        """Return the PlantOutOfRange message of `check_valid(state)`, None if it is valid."""
+        try:
+            self.check_valid(state)
+        except PlantOutOfRange as error:
+            return str(error)
+        return None
 
     def controller_state(self, state: ArrayLike) -> np.ndarray:
         """
@@ -210,7 +342,51 @@ class PlantModel(ABC):
         (positions, velocities).
 
         """
+        if type(state) is np.ndarray and state.dtype == _FLOAT \
+                and state.shape == (self.n_states,):
+            return state.copy()
         return np.array(self._floats(state, self.n_states, 'state'))
+
+    def controller_state_batch(self, states: ArrayLike) -> np.ndarray:
+        """
+        Return the controller coordinates of B physical states, shape (B, n_states).
+
+        Row b is `controller_state(states[b])`; the default is the identity (a new array).
+
+        Raises
+        ------
+        ValueError
+            If `states` is not of shape (B, n_states).
+
+        """
+        return np.array(self._batch(states, self.n_states, 'states'))
+
+    def measured_batch(self, states: ArrayLike, efforts: ArrayLike) -> np.ndarray:
+        """
+        Return what B states read back through JointState are, shape (B, n_states).
+
+        Parameters
+        ----------
+        states : array_like, shape (B, n_states)
+            Physical states, one per row.
+        efforts : array_like, shape (B, n_inputs)
+            The efforts being applied, one per row.
+
+        Returns
+        -------
+        numpy.ndarray, shape (B, n_states)
+            Row b is `from_joint_state(*to_joint_state(states[b], efforts[b]))` (a new array):
+            the state itself for the default JointState maps (positions, then velocities).
+
+        Raises
+        ------
+        ValueError
+            If an array has the wrong shape, or the batch sizes differ.
+
+        """
+        states = self._batch(states, self.n_states, 'states')
+        self._batch(efforts, self.n_inputs, 'efforts', len(states))
+        return np.array(states)
 
     def to_joint_state(
             self, state: ArrayLike, effort: Optional[ArrayLike] = None
@@ -235,11 +411,16 @@ class PlantModel(ABC):
     def from_joint_state(self, position: ArrayLike, velocity: ArrayLike) -> np.ndarray:
         """Return the physical state of JointState position and velocity (`to_joint_state`^-1)."""
         n_joints = len(self.joint_names)
+        if type(position) is list and type(velocity) is list \
+                and len(position) == n_joints and len(velocity) == n_joints:
+            return np.array(list(map(float, position + velocity)))
         return np.array(self._floats(position, n_joints, 'position')
                         + self._floats(velocity, n_joints, 'velocity'))
 
     def _floats(self, values: ArrayLike, length: int, what: str) -> list[float]:
         """Return `values` as Python floats, checking the length."""
+        if type(values) is np.ndarray and values.dtype == _FLOAT and values.shape == (length,):
+            return values.tolist()
         try:
             count = len(values)
         except TypeError:
@@ -248,3 +429,14 @@ class PlantModel(ABC):
             raise ValueError(
                 f'{self.name}: {what} must be a sequence of {length} numbers (got {values!r})')
         return list(map(float, values))
+
+    def _batch(self, values: ArrayLike, width: int, what: str,
+               count: Optional[int] = None) -> np.ndarray:
+        """Return `values` as a float array of shape (B, width), checking it (and B = count)."""
+        array = np.asarray(values, dtype=float)
+        if array.ndim != 2 or array.shape[1] != width or (
+                count is not None and array.shape[0] != count):
+            rows = 'B' if count is None else str(count)
+            raise ValueError(f'{self.name}: {what} must be an array of shape ({rows}, {width}) '
+                             f'(got shape {array.shape})')
+        return array

@@ -30,6 +30,25 @@ def _sinc(y: float) -> float:
     return math.sin(arg) / arg
 
 
+_SINC_SCALES = np.array([[4.0 * _PI], [_PI]])
+
+
+def _sincs(states: np.ndarray) -> np.ndarray:
+    """
+    Return (sinc(4 x1), sinc(x2)) of states as columns (2, B), the doubles `_sinc` gives.
+
+    Notes
+    -----
+    (4 pi) x1 rounds the same exact product as pi (4 x1), 4 x1 being exact. With z = (arg ==
+    0) as 0.0 or 1.0, sin(arg) / (arg + z) + z is sin(arg) / arg where arg != 0 (adding 0.0
+    changes no double there) and 0 / 1 + 1 = 1 where arg == 0, without a 0 / 0.
+
+    """
+    arg = _SINC_SCALES * states
+    zero = arg == 0.0
+    return np.sin(arg) / (arg + zero) + zero
+
+
 class BenchmarkPlant(PlantModel):
     """
     The benchmark plant (43): x1' = x2, x2' = f(x) + g(x) u, y = x1 (dimensionless).
@@ -112,6 +131,75 @@ class BenchmarkPlant(PlantModel):
             sinc_2 = _sin(arg) / arg
         return (x2, 16.0 * sinc_1 * sinc_2 * sinc_2
                 + self.g_scale * (2.0 + _sin(_THREE_PI * (x1 - 0.5))) * effort[0])
+
+    def rates_columns(self, states: np.ndarray, efforts: np.ndarray) -> np.ndarray:
+        """Return (x2, f(x) + g(x) u) of (43) for states as columns, the operations of `rates`."""
+        x1, x2 = states
+        sinc_1, sinc_2 = _sincs(states)
+        return np.array((x2, 16.0 * sinc_1 * sinc_2 * sinc_2
+                         + self.g_scale * (2.0 + np.sin(_THREE_PI * (x1 - 0.5))) * efforts[0]))
+
+    def _second_order_kernels(self, stages: Sequence[tuple[np.ndarray, np.ndarray]]
+                              ) -> tuple[np.ndarray, list]:
+        """
+        Return kernels writing f(x) + g(x) u of (43) in place, the operations of `rates`.
+
+        Notes
+        -----
+        A work buffer holds the three sine arguments ((4 pi) x1, pi x2, 3 pi (x1 - 0.5)), so
+        one np.sin serves all three, and one division both sincs. Where no angle is 0 the
+        sincs are sin(arg) / arg, as `rates` divides; otherwise `_sincs`' limit handling gives
+        the same doubles. With g_scale = 1 its product is skipped: 1.0 * v is v exactly.
+
+        """
+        size = stages[0][0].shape[1]
+        angles = np.empty((3, size))
+        sines = np.empty((3, size))
+        quotients = np.empty((2, size))
+        rows = np.empty((4, size))
+        efforts = np.empty((1, size))
+        scales = np.empty((2, size))
+        scales[0] = 4.0 * _PI
+        scales[1] = _PI
+        half, three_pi, two, sixteen, g_scale = (
+            np.array(value) for value in (0.5, _THREE_PI, 2.0, 16.0, self.g_scale))
+        both, theta = angles[:2], angles[2]
+        sincs, gain = sines[:2], sines[2]
+        sinc_1, sinc_2 = quotients
+        row_0, row_1, row_2, row_3 = rows
+        unscaled = self.g_scale == 1.0
+        effort = efforts[0]
+        nonzero = 2 * size
+        multiply, subtract, add, divide = np.multiply, np.subtract, np.add, np.divide
+        sin, count_nonzero = np.sin, np.count_nonzero
+
+        def kernel_of(states: np.ndarray, out: np.ndarray):
+            x1, accel = states[0], out[0]
+
+            def kernel() -> None:
+                multiply(scales, states, both)
+                subtract(x1, half, row_0)
+                multiply(row_0, three_pi, theta)
+                sin(angles, sines)
+                if count_nonzero(both) == nonzero:
+                    divide(sincs, both, quotients)
+                else:
+                    zero = both == 0.0
+                    divide(sincs, both + zero, quotients)
+                    add(quotients, zero, quotients)
+                multiply(sixteen, sinc_1, row_0)
+                multiply(row_0, sinc_2, row_1)
+                multiply(row_1, sinc_2, row_0)
+                add(two, gain, row_1)
+                if unscaled:
+                    multiply(row_1, effort, row_3)
+                else:
+                    multiply(g_scale, row_1, row_2)
+                    multiply(row_2, effort, row_3)
+                add(row_0, row_3, accel)
+            return kernel
+
+        return efforts, [kernel_of(states, out) for states, out in stages]
 
     def drift(self, x: ArrayLike) -> float:
         """Return f(x) of (43)."""

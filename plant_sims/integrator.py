@@ -60,11 +60,14 @@ class Simulator:
         if not isinstance(plant, PlantModel):
             raise ValueError(f'plant must be a PlantModel (got {plant!r})')
         self._plant = plant
+        self._n_inputs = plant.n_inputs
         self._period_ns = self._period(period_ns, dt)
         if not _is_integer(substeps) or substeps < 1:
             raise ValueError(f'substeps must be an integer >= 1 (got {substeps!r})')
         self._substeps = int(substeps)
         self._h = self._period_ns / NS_PER_S / substeps
+        self._half_h = 0.5 * self._h
+        self._sixth_h = self._h / 6.0
         self._check = bool(check_valid)
         if initial_state is None:
             initial_state = plant.default_initial_state
@@ -146,27 +149,40 @@ class Simulator:
             u = tuple(map(float, values))
         except (TypeError, ValueError):
             u = None
-        if u is None or len(u) != self._plant.n_inputs or not all(map(math.isfinite, u)):
+        if u is None or len(u) != self._n_inputs or not all(map(math.isfinite, u)):
             raise ValueError(f'effort must be {self._plant.n_inputs} finite numbers '
                              f'{self._plant.input_names} (got {effort!r})')
         # Plain Python floats: for these 2- to 4-state plants one RK4 substep costs ~12 us this
         # way against ~144 us with numpy arrays (timeit, two-link arm), numpy's per-call
         # overhead dominating such small vectors. The lists made here are the only allocations.
+        # A two-state plant's substep is written out: four list comprehensions cost more than
+        # its four rates (the same operations on the same floats, so the same doubles).
         rates = self._plant.rates
         h = self._h
-        half_h = 0.5 * h
-        sixth_h = h / 6.0
+        half_h = self._half_h
+        sixth_h = self._sixth_h
         s = self._state
-        for _ in range(self._substeps):
-            k1 = rates(s, u)
-            k2 = rates([a + half_h * b for a, b in zip(s, k1)], u)
-            k3 = rates([a + half_h * b for a, b in zip(s, k2)], u)
-            k4 = rates([a + h * b for a, b in zip(s, k3)], u)
-            s = [a + sixth_h * (b1 + 2.0 * (b2 + b3) + b4)
-                 for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+        if len(s) == 2:
+            for _ in range(self._substeps):
+                s0, s1 = s
+                a0, a1 = rates(s, u)
+                b0, b1 = rates([s0 + half_h * a0, s1 + half_h * a1], u)
+                c0, c1 = rates([s0 + half_h * b0, s1 + half_h * b1], u)
+                d0, d1 = rates([s0 + h * c0, s1 + h * c1], u)
+                s = [s0 + sixth_h * (a0 + 2.0 * (b0 + c0) + d0),
+                     s1 + sixth_h * (a1 + 2.0 * (b1 + c1) + d1)]
+        else:
+            for _ in range(self._substeps):
+                k1 = rates(s, u)
+                k2 = rates([a + half_h * b for a, b in zip(s, k1)], u)
+                k3 = rates([a + half_h * b for a, b in zip(s, k2)], u)
+                k4 = rates([a + h * b for a, b in zip(s, k3)], u)
+                s = [a + sixth_h * (b1 + 2.0 * (b2 + b3) + b4)
+                     for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
         step_index = self._step_index + 1
         t_ns = step_index * self._period_ns
-        s, profiles = self._disturbed(s, t_ns)
+        if self._bound:
+            s, profiles = self._disturbed(s, t_ns)
         if self._check:
             try:
                 self._plant.check_valid(s)
@@ -176,8 +192,9 @@ class Simulator:
         self._state = s
         self._effort = u
         self._step_index = step_index
-        for entry, profile in zip(self._bound, profiles):
-            entry[2] = profile
+        if self._bound:
+            for entry, profile in zip(self._bound, profiles):
+                entry[2] = profile
 
     def joint_state(self) -> tuple[list[float], list[float]]:
         """Return `plant.to_joint_state` of the state and the effort held over the last period."""

@@ -105,9 +105,15 @@ class MemsActuator(PlantModel):
         return (charge_rate, gap_rate, self._gap_accel(charge, gap, gap_rate))
 
     def _gap_accel(self, charge: float, gap: float, gap_rate: float) -> float:
-        """Return gap'' solved from (45)."""
+        """Return gap'' solved from (45) (on floats, or elementwise on arrays)."""
         return -(self.damping * gap_rate + self.stiffness * (gap - self.initial_gap)
                  + charge * charge / (2.0 * self._eps_a)) * self._inv_m
+
+    def rates_columns(self, states: np.ndarray, efforts: np.ndarray) -> np.ndarray:
+        """Return (Q', gap', gap'') of (44)-(45) for states as columns, as `rates` computes it."""
+        charge, gap, gap_rate = states
+        return np.array(((efforts[0] - charge * gap / self._eps_a) * self._inv_r, gap_rate,
+                         self._gap_accel(charge, gap, gap_rate)))
 
     def _check_region(self, values: Sequence[float]) -> None:
         charge, gap, _ = values
@@ -121,10 +127,20 @@ class MemsActuator(PlantModel):
             raise PlantOutOfRange(f'mems: gap = {gap} must be > 0 (the plate touches the base '
                                   'at 0)')
 
+    def _region_batch(self, states: np.ndarray) -> np.ndarray:
+        """Return Q >= 0 and gap > 0 per row, the region `_check_region` enforces."""
+        return (states[:, 0] >= 0.0) & (states[:, 1] > 0.0)
+
     def controller_state(self, state: ArrayLike) -> np.ndarray:
         """Return x = (gap, gap', gap'') with gap'' from (45)."""
         charge, gap, gap_rate = self._floats(state, 3, 'state')
         return np.array([gap, gap_rate, self._gap_accel(charge, gap, gap_rate)])
+
+    def controller_state_batch(self, states: ArrayLike) -> np.ndarray:
+        """Return x = (gap, gap', gap'') of B states, shape (B, 3), `controller_state` per row."""
+        states = self._batch(states, 3, 'states')
+        charge, gap, gap_rate = states.T
+        return np.array((gap, gap_rate, self._gap_accel(charge, gap, gap_rate))).T
 
     def spring_term(self, x: ArrayLike) -> float:
         """Return S = k g0 - k x1 - b x2 - m x3 (= Q^2 / (2 eps A) by (45)) of a state x."""
@@ -275,6 +291,29 @@ class MemsActuator(PlantModel):
         values = self._floats(state, 3, 'state')
         charge_rate, gap_rate, _ = self.rates(values, self._floats(effort, 1, 'effort'))
         return [values[1], values[0]], [gap_rate, charge_rate]
+
+    def measured_batch(self, states: ArrayLike, efforts: ArrayLike) -> np.ndarray:
+        """
+        Return B states read back through JointState: the states themselves (a new array).
+
+        `to_joint_state` adds Q' of (44), which depends on the effort, as the charge velocity;
+        `from_joint_state` drops it and keeps (Q, gap, gap') as they were, so row b equals
+        `from_joint_state(*to_joint_state(states[b], efforts[b]))` whatever the effort.
+
+        Raises
+        ------
+        ValueError
+            If an array has the wrong shape, or the batch sizes differ.
+
+        """
+        states = self._batch(states, 3, 'states')
+        self._batch(efforts, 1, 'efforts', len(states))
+        return np.array(states)
+
+    def _measured_columns(self, states: np.ndarray, efforts: np.ndarray) -> np.ndarray:
+        """Return the states of columns as rows, what `measured_batch` gives (a new array)."""
+        del efforts
+        return np.array(states.T)
 
     def from_joint_state(self, position: ArrayLike, velocity: ArrayLike) -> np.ndarray:
         """Return (Q, gap, gap') of position [gap, Q], velocity [gap', Q'] (Q' is not a state)."""

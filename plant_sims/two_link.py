@@ -126,6 +126,107 @@ class TwoLinkArm(PlantModel):
         det = m11 * m22 - m12 * m12
         return (rate1, rate2, (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det)
 
+    def rates_columns(self, states: np.ndarray, efforts: np.ndarray) -> np.ndarray:
+        """Return (theta', theta'') of (50) for states as columns, the operations of `rates`."""
+        theta1, theta2, rate1, rate2 = states
+        half_a2_cos = 0.5 * self.a2 * np.cos(theta2)
+        m11 = self.a1 + 2.0 * half_a2_cos
+        m12 = self.a3 + half_a2_cos
+        m22 = self.a3
+        a2_sin = self.a2 * np.sin(theta2)
+        gravity2 = self.a5 * np.cos(theta1 + theta2)
+        r1 = efforts[0] - (self.a4 * np.cos(theta1)
+                           - a2_sin * (rate1 * rate2 + 0.5 * rate2 * rate2) + gravity2)
+        r2 = efforts[1] - (0.5 * a2_sin * rate1 * rate1 + gravity2)
+        det = m11 * m22 - m12 * m12
+        return np.array((rate1, rate2, (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det))
+
+    def _second_order_kernels(self, stages: Sequence[tuple[np.ndarray, np.ndarray]]
+                              ) -> tuple[np.ndarray, list]:
+        """
+        Return kernels writing theta'' = M^-1 (tau - v) (50) in place, the operations of `rates`.
+
+        Notes
+        -----
+        Work rows are laid out so that contiguous pairs of the same operation are one numpy
+        call: one np.cos of (theta1, theta2, theta1 + theta2), their cosines and sin theta2
+        scaled by (a4, a2 / 2, a5, a2) at once, 0.5 (a2_sin, theta2') times (theta1',
+        theta2'), tau - v, and (m22, m11) (r1, r2); broadcast or strided operands cost as much
+        as two rows, so the rest goes row by row.
+
+        """
+        size = stages[0][0].shape[1]
+        angles = np.empty((3, size))
+        trig = np.empty((4, size))
+        scaled = np.empty((5, size))
+        scales = np.empty((4, size))
+        scales[0] = self.a4
+        scales[1] = 0.5 * self.a2
+        scales[2] = self.a5
+        scales[3] = self.a2
+        mass = np.empty((3, size))
+        mass[0] = self.a3
+        rows = np.empty((5, size))
+        halves = np.empty((2, size))
+        products = np.empty((2, size))
+        partial = np.empty((2, size))
+        bias = np.empty((2, size))
+        torque = np.empty((2, size))
+        terms = np.empty((2, size))
+        shares = np.empty((2, size))
+        efforts = np.empty((2, size))
+        half, two, a1, a3 = (np.array(value) for value in (0.5, 2.0, self.a1, self.a3))
+        pair, angle_sum, cosines, sine = angles[:2], angles[2], trig[:3], trig[3]
+        gravity1, half_a2_cos, gravity2, a2_sin, rate2_copy = scaled
+        head, tail = scaled[:4], scaled[3:]
+        m11, m12, lower = mass[1], mass[2], mass[:2]
+        row_0, row_1, row_2, row_3, det = rows
+        product_0, product_1 = products
+        partial_0, partial_1 = partial
+        bias_1, bias_2 = bias
+        torque_1, torque_2 = torque
+        share_0, share_1 = shares
+        multiply, subtract, add, divide = np.multiply, np.subtract, np.add, np.divide
+        cos, sin, copyto = np.cos, np.sin, np.copyto
+
+        def kernel_of(states: np.ndarray, out: np.ndarray):
+            theta1, theta2, rate1, rate2 = states
+            theta, rates = states[:2], states[2:]
+            accel_1, accel_2 = out
+
+            def kernel() -> None:
+                copyto(pair, theta)
+                add(theta1, theta2, angle_sum)
+                cos(angles, cosines)
+                sin(theta2, sine)
+                multiply(trig, scales, head)
+                copyto(rate2_copy, rate2)
+                multiply(tail, half, halves)
+                multiply(halves, rates, products)
+                multiply(rate1, rate2, row_0)
+                add(row_0, product_1, row_1)
+                multiply(a2_sin, row_1, row_0)
+                subtract(gravity1, row_0, partial_0)
+                multiply(product_0, rate1, partial_1)
+                add(partial_0, gravity2, bias_1)
+                add(partial_1, gravity2, bias_2)
+                subtract(efforts, bias, torque)
+                multiply(two, half_a2_cos, row_2)
+                add(a1, row_2, m11)
+                add(a3, half_a2_cos, m12)
+                multiply(m11, a3, row_2)
+                multiply(m12, m12, row_3)
+                subtract(row_2, row_3, det)
+                multiply(lower, torque, terms)
+                multiply(m12, torque_2, share_0)
+                multiply(m12, torque_1, share_1)
+                subtract(terms, shares, products)
+                divide(product_0, det, accel_1)
+                divide(product_1, det, accel_2)
+            return kernel
+
+        return efforts, [kernel_of(states, out) for states, out in stages]
+
     def drift(self, z: ArrayLike) -> np.ndarray:
         """Return f(z) = -M^-1 v of (50) in controller coordinates, shape (2,)."""
         theta1, theta2, rate1, rate2 = self._floats(z, 4, 'z')

@@ -2,7 +2,9 @@
 
 import math
 
-from benchmarks import core, run
+from adaptive_rbf_control.config import load_scenario
+from adaptive_rbf_control.offline import run_offline, summarise
+from benchmarks import core, plain, run
 import numpy as np
 import pytest
 
@@ -85,3 +87,14 @@ def test_compare_section_survives_a_new_report(tmp_path):
     text = path.read_text()
     assert text.count(compare.TITLE) == 1 and text.endswith(section)
     assert 'Tick cost in the core' in text.split(compare.TITLE)[0]
+
+
+def test_plain_script_runs_the_offline_loop_of_example_1():
+    """benchmarks/plain.py, written from the paper alone, tracks as run_offline does."""
+    scenario = load_scenario(core.CONFIG / 'example1_f_unknown.yaml')
+    steps_per_s, rms_after = plain.run(3.0)
+    result = run_offline(scenario, 3.0)
+    assert steps_per_s > 0.0
+    assert scenario.scenario['rms_after_s'] == plain.RMS_AFTER_S
+    assert rms_after == pytest.approx(summarise(result, plain.RMS_AFTER_S)['rms_after'][0],
+                                      rel=1e-6)

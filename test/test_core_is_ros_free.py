@@ -17,7 +17,9 @@ CORE = ('adaptive_rbf_control.rbf', 'adaptive_rbf_control.filtered_error',
         'adaptive_rbf_control.recording.reader', 'adaptive_rbf_control.figures',
         'adaptive_rbf_control.paper', 'adaptive_rbf_control.replay.cli',
         'adaptive_rbf_control.cdr', 'adaptive_rbf_control.choices', 'adaptive_rbf_control.loop',
-        'adaptive_rbf_control.realtime',
+        'adaptive_rbf_control.realtime', 'adaptive_rbf_control.batch.loop',
+        'adaptive_rbf_control.batch.siso', 'adaptive_rbf_control.batch.mimo',
+        'adaptive_rbf_control.sweep.cli', 'plant_sims.batch',
         'plant_sims', 'plant_sims.build', 'plant_sims.simulation', 'plant_sims.integrator',
         'plant_sims.disturbances', 'plant_sims.benchmark', 'plant_sims.mems',
         'plant_sims.two_link')
@@ -43,7 +45,7 @@ NEUTRAL = {'adaptive_rbf_control', 'adaptive_rbf_control.parameters',
 
 
 @pytest.mark.parametrize('module', ['plant_sims', 'plant_sims.build', 'plant_sims.simulation',
-                                    'plant_sims.sim_node'])
+                                    'plant_sims.sim_node', 'plant_sims.batch'])
 def test_the_plants_import_nothing_of_the_controller_side(module):
     """plant_sims uses only the neutral modules: no laws, network, factory or nodes."""
     code = ('import sys, %s; print(sorted(m for m in sys.modules '

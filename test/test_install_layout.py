@@ -10,7 +10,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = 'adaptive_rbf_control'
-EXECUTABLES = ('controller', 'reference', 'recorder', 'scenario', 'replay', 'paper',
+EXECUTABLES = ('controller', 'reference', 'recorder', 'scenario', 'replay', 'paper', 'sweep',
                'siso_sim', 'mems_sim', 'two_link_sim')
 
 
@@ -66,7 +66,7 @@ def test_setup_cfg_puts_scripts_under_lib():
     assert cfg['install']['install_scripts'] == '$base/lib/' + PACKAGE
 
 
-@pytest.mark.parametrize('name', ('scenario', 'replay', 'paper'))
+@pytest.mark.parametrize('name', ('scenario', 'replay', 'paper', 'sweep'))
 def test_installed_cli_runs(install, name):
     """The installed command-line tools run from the install tree alone."""
     env = dict(os.environ)

@@ -24,7 +24,7 @@ JAZZY_PACKAGES = frozenset((
 #: Keys of rosdistro's rosdep/python.yaml; ``mcap-ros2-support`` is a pip rule.
 ROSDEP_KEYS = frozenset((
     'mcap-ros2-support', 'python3-hypothesis', 'python3-matplotlib', 'python3-numpy',
-    'python3-pytest', 'python3-scipy', 'python3-yaml'))
+    'python3-pytest', 'python3-scipy', 'python3-tqdm', 'python3-yaml'))
 #: The key that brings an imported module, where the module's name is not the key.
 MODULE_KEYS = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
@@ -33,7 +33,11 @@ MODULE_KEYS = {
     'mcap_ros2': 'mcap-ros2-support',
     # Optional chunk compression, installed by pip with mcap.
     'lz4': 'mcap-ros2-support', 'zstandard': 'mcap-ros2-support',
+    'tqdm': 'python3-tqdm',
 }
+#: Optional modules without a rosdep key, imported only where they are asked for, and the
+#: setup.py extra (and requirements.txt line) that brings them.
+OPTIONAL = {'distributed': 'dask'}
 OWN = ('adaptive_rbf_control', 'plant_sims', 'benchmarks')
 #: Where each kind of dependency may be imported from.
 RUNTIME_DIRS = ('adaptive_rbf_control', 'plant_sims', 'launch')
@@ -86,5 +90,15 @@ def test_every_import_is_declared(kind, directories, tags):
     declared = {key for tag in tags for key in _dependencies().get(tag, [])}
     missing = sorted('%s (key %s)' % (module, MODULE_KEYS.get(module, module))
                      for module in _imports(directories)
-                     if MODULE_KEYS.get(module, module) not in declared)
+                     if MODULE_KEYS.get(module, module) not in declared
+                     and module not in OPTIONAL)
     assert not missing, '%s imports without a package.xml key: %s' % (kind, ', '.join(missing))
+
+
+def test_optional_modules_are_an_extra_and_installed_for_the_tests():
+    """dask.distributed has no rosdep key: a setup.py extra, and in requirements.txt for CI."""
+    setup = (ROOT / 'setup.py').read_text()
+    requirements = (ROOT / 'requirements.txt').read_text().split()
+    for module, extra in OPTIONAL.items():
+        assert "'%s': ['%s']" % (extra, module) in setup
+        assert any(line.startswith(module + '==') for line in requirements), module

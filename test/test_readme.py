@@ -6,8 +6,7 @@ import re
 
 from adaptive_rbf_control import parameters
 from adaptive_rbf_control.config import load_scenario
-from adaptive_rbf_control.offline import run_offline, summarise
-from adaptive_rbf_control.paper import disturbance_events
+from adaptive_rbf_control.offline import disturbance_events, run_offline, summarise
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]

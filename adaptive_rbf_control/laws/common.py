@@ -474,9 +474,21 @@ class NetworkWeights:
     def update(self, signal: float | Sequence[float], leak: float, dt: float,
                products: Sequence[float]) -> float:
         """`propose` and `commit` in one: take the step; return the norm of W after it."""
-        weight_norm = self.propose(signal, leak, dt, products)
-        self.commit()
-        return weight_norm
+        if leak != 0.0 or self._rows != 1 or type(self._gain) is not float:
+            weight_norm = self.propose(signal, leak, dt, products)
+            self.commit()
+            return weight_norm
+        self._pending = None
+        phi_squared = self._phi_squared = products[-1]
+        step = -dt * self._gain * signal
+        squared = self._squared + step * (2.0 * products[0] + step * phi_squared)
+        if not math.isfinite(squared):
+            raise NonFiniteInput('the weight update is not finite; weights left unchanged')
+        self._step[()] = step
+        np.multiply(self.basis, self._step, out=self._scratch_row)
+        np.add(self._weights, self._scratch, out=self._weights)
+        self._squared = self._proposed = squared
+        return math.sqrt(max(squared, 0.0))
 
     def output_change(self) -> float:
         """Return how much the pending step changes W^T phi(x) (one output)."""

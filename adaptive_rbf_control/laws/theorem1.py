@@ -118,6 +118,10 @@ class Theorem1Controller(GainedController):
         terms = SisoTerms.of(gains, self._order)
         install_adaptation(gains, {'adaptation_gain': self._weights})
         self._gains, self._terms = gains, terms
+        self._kv, self._filter_row, self._feedforward_row = (
+            gains.kv, terms.filter_row, terms.feedforward_row)
+        self._effort_min, self._effort_max = terms.effort_min, terms.effort_max
+        self._leaky = gains.robust_modification != 'none'
 
     @property
     def weights(self) -> np.ndarray:
@@ -148,21 +152,22 @@ class Theorem1Controller(GainedController):
         dt = check_dt(dt)
         n = self._order
         x, ref, e = tracking_errors(state, reference, n)
-        terms = self._terms
-        r = sum(map(operator.mul, terms.filter_row, e))
+        r = sum(map(operator.mul, self._filter_row, e))
         weights = self._weights
         products = weights.evaluate(x)  # f^ = W^T phi, |phi|^2
         f_hat = products[0]
         g = _known_gain(self._input_gain(x))
-        u = (-f_hat + self._gains.kv * r + sum(map(operator.mul, terms.feedforward_row, e))
+        u = (-f_hat + self._kv * r + sum(map(operator.mul, self._feedforward_row, e))
              + ref[n]) / g
         if not math.isfinite(u):
             raise NonFiniteInput(f'effort u = {u} is not finite (f_hat = {f_hat}, g = {g})')
-        leak = leakage(self._gains.robust_modification, self._gains.sigma, abs(r))
+        if self._leaky:
+            leak = leakage(self._gains.robust_modification, self._gains.sigma, abs(r))
+        else:
+            leak = 0.0
         weight_norm = weights.update(r, leak, dt, products)  # (12)
-        self._effort[0] = min(max(u, terms.effort_min), terms.effort_max)
-        e += (r, u, 0.0, f_hat, g, weight_norm, 0.0)
-        return StepResult(self._effort, tuple(e))
+        self._effort[0] = min(max(u, self._effort_min), self._effort_max)
+        return StepResult(self._effort, (*e, r, u, 0.0, f_hat, g, weight_norm, 0.0))
 
 
 def _known_gain(value: object) -> float:
