@@ -167,11 +167,14 @@ def test_defaults_loop_runs_and_stops_cleanly(node_processes, probe):
             reference.stderr()[-1000:]))
     assert probe.efforts[-1].name == ['u'] and len(probe.efforts[-1].effort) == 1
     assert probe.states[-1].name == ['x']
-    probe.spin_until(lambda: probe.controller_status() is not None, 'diagnostics', 5.0)
+    # The diagnostics go out once a second: the first can be the one of start-up, sent before
+    # the first state came ('waiting for state', rate 0); the running loop's follows it.
+    probe.spin_until(lambda: probe.controller_status() is not None
+                     and float(_status_value(probe.controller_status(), 'rate_hz')) > 0.0,
+                     "the running loop's diagnostics (its achieved rate)", 5.0)
     status = probe.controller_status()
     assert _status_value(status, 'law') == 'theorem2'
     assert _status_value(status, 'trigger') == 'timer'
-    assert float(_status_value(status, 'rate_hz')) > 0.0
 
     _assert_clean_exit(controller, controller.stop(signal.SIGINT))
     probe.spin_until(lambda: list(probe.efforts[-1].effort) == [0.0],
