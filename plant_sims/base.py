@@ -11,6 +11,25 @@ ArrayLike = Union[Sequence[float], np.ndarray]
 _FLOAT = np.dtype(float)
 
 
+def stacked_rows(states: np.ndarray, out: np.ndarray) -> Optional[np.ndarray]:
+    """
+    Return the rows of ``states`` and then ``out`` as one array, a view; None if they are apart.
+
+    For a `PlantModel._second_order_kernels` stage whose ``out`` rows directly follow its
+    ``states`` rows in one C-contiguous buffer (as `plant_sims.batch.BatchSimulator` lays them
+    out), so a kernel may use ``out`` as scratch and work on the stacked rows in one call.
+    """
+    base = states.base
+    if base is None or out.base is not base or base.ndim != 2 \
+            or not (base.flags.c_contiguous and states.flags.c_contiguous
+                    and out.flags.c_contiguous) \
+            or base.shape != (states.shape[0] + out.shape[0], states.shape[1]) \
+            or states.ctypes.data != base.ctypes.data \
+            or out.ctypes.data != base.ctypes.data + states.nbytes:
+        return None
+    return base
+
+
 class PlantOutOfRange(ValueError):
     """A plant state outside the region where the model (or its controller form) holds."""
 

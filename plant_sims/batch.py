@@ -158,6 +158,9 @@ class BatchSimulator:
         self._effort_shape = (self._size, plant.n_inputs)
         self._fast = self._second_order(plant)
         self._region = type(plant)._region_batch is not PlantModel._region_batch
+        self._measured_is_state = (
+            type(plant).measured_batch is PlantModel.measured_batch
+            and type(plant)._measured_columns is PlantModel._measured_columns)
 
     def _second_order(self, plant: PlantModel) -> bool:
         """Set up the specialised RK4's buffers and kernels; tell whether the plant has them."""
@@ -311,13 +314,31 @@ class BatchSimulator:
             efforts = np.asarray(efforts, dtype=float)
         except (TypeError, ValueError):
             efforts = None
-        size = self._size
         if efforts is None or efforts.shape != self._effort_shape:
             raise ValueError(f'efforts must be an array of shape {self._effort_shape} (got '
                              f'shape {getattr(efforts, "shape", None)})')
         running = self._alive if active is None else self._alive & self._mask(active)
+        with np.errstate(all='ignore'):
+            return self._advanced(efforts, running).copy()
+
+    def advance_unchecked(self, efforts: np.ndarray, active: Optional[np.ndarray] = None
+                          ) -> np.ndarray:
+        """
+        Return `advance` of inputs already checked: the loop's hot path.
+
+        ``efforts`` a float array (B, n_inputs), ``active`` None or a bool array (B,); the
+        caller holds `np.errstate` (floating-point warnings of the rows that fail are its
+        own). The array returned is the new `alive` itself, to be read only, until the next
+        advance.
+        """
+        return self._advanced(efforts, self._alive if active is None else self._alive & active)
+
+    def _advanced(self, efforts: np.ndarray, running: np.ndarray) -> np.ndarray:
+        """Advance the rows ``running`` one period under ``efforts`` (B, n_inputs); see advance."""
+        size = self._size
         u = efforts.T
-        if self._fast:
+        fast = self._fast
+        if fast:
             np.copyto(self._kernel_efforts, u)
             every_finite = math.isfinite(np.dot(*self._effort_entries))
         else:
@@ -332,13 +353,11 @@ class BatchSimulator:
                         f'{where}: effort must be {self._plant.n_inputs} finite numbers '
                         f'{self._plant.input_names} (got {efforts[row].tolist()!r})')
                 running = running & finite
-        if self._fast:
-            with np.errstate(all='ignore'):
-                current = self._integrated_second_order()
+        if fast:
+            current = self._integrated_second_order()
             s = self._slots[current][0]
         else:
-            with np.errstate(all='ignore'):
-                s = self._integrated(self._states, u)
+            s = self._integrated(self._states, u)
         step_index = self._step_index + 1
         t_ns = step_index * self._period_ns
         for entry in self._bound:
@@ -351,7 +370,7 @@ class BatchSimulator:
             entry[2] = profile
         ok = running
         if self._check and (self._region or not math.isfinite(
-                np.dot(self._state_entries[current], self._state_ones) if self._fast
+                np.dot(self._state_entries[current], self._state_ones) if fast
                 else np.add.reduce(s, axis=None))):
             valid = self._plant.valid_batch(s.T)
             if np.count_nonzero(valid) != size:
@@ -371,11 +390,11 @@ class BatchSimulator:
             np.copyto(s, self._states, where=~ok)
             np.copyto(self._efforts, u, where=ok)
         self._states = s
-        if self._fast:
+        if fast:
             self._current = current
         self._alive = ok
         self._step_index = step_index
-        return ok.copy()
+        return ok
 
     def measured(self) -> np.ndarray:
         """
@@ -385,6 +404,18 @@ class BatchSimulator:
         `from_joint_state(*simulator.joint_state())` gives (a new array).
 
         """
+        return self._plant._measured_columns(self._states, self._efforts)
+
+    def measured_view(self) -> np.ndarray:
+        """
+        Return `measured` without a copy where it is the state itself: the loop's hot path.
+
+        For a plant with the default JointState maps, the transposed view (B, n_states) of
+        the states, to be read only, valid until the next `advance`; else `measured`.
+
+        """
+        if self._measured_is_state:
+            return self._states.T
         return self._plant._measured_columns(self._states, self._efforts)
 
     @property

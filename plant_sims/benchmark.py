@@ -5,7 +5,7 @@ from typing import Sequence
 
 import numpy as np
 
-from plant_sims.base import ArrayLike, finite_number, PlantModel
+from plant_sims.base import ArrayLike, finite_number, PlantModel, stacked_rows
 
 _PI = math.pi
 _THREE_PI = 3.0 * math.pi
@@ -147,56 +147,70 @@ class BenchmarkPlant(PlantModel):
         Notes
         -----
         A work buffer holds the three sine arguments ((4 pi) x1, pi x2, 3 pi (x1 - 0.5)), so
-        one np.sin serves all three, and one division both sincs. Where no angle is 0 the
-        sincs are sin(arg) / arg, as `rates` divides; otherwise `_sincs`' limit handling gives
-        the same doubles. With g_scale = 1 its product is skipped: 1.0 * v is v exactly.
+        one np.sin serves all three, and one division both sincs. Where a stage's ``out``
+        row follows its states in one buffer (`plant_sims.base.stacked_rows`), x1 - 0.5 is
+        put there first and the three arguments are one product of (x1, x2, x1 - 0.5).
+        (g(x), 16) times (u, sinc(4 x1)) is one product, the effort buffer being the row
+        before the sincs. Where no angle is 0 the sincs are sin(arg) / arg, as `rates`
+        divides; otherwise `_sincs`' limit handling gives the same doubles. With g_scale = 1
+        its product is skipped: 1.0 * v is v exactly.
 
         """
         size = stages[0][0].shape[1]
         angles = np.empty((3, size))
         sines = np.empty((3, size))
-        quotients = np.empty((2, size))
-        rows = np.empty((4, size))
-        efforts = np.empty((1, size))
-        scales = np.empty((2, size))
+        quotients = np.empty((3, size))
+        factors = np.empty((2, size))
+        products = np.empty((2, size))
+        row = np.empty((1, size))
+        scales = np.empty((3, size))
         scales[0] = 4.0 * _PI
         scales[1] = _PI
-        half, three_pi, two, sixteen, g_scale = (
-            np.array(value) for value in (0.5, _THREE_PI, 2.0, 16.0, self.g_scale))
+        scales[2] = _THREE_PI
+        leading = scales[:2]
+        factors[1] = 16.0
+        half, three_pi, two, g_scale = (
+            np.array(value) for value in (0.5, _THREE_PI, 2.0, self.g_scale))
         both, theta = angles[:2], angles[2]
         sincs, gain = sines[:2], sines[2]
-        sinc_1, sinc_2 = quotients
-        row_0, row_1, row_2, row_3 = rows
+        ratios, sinc_2 = quotients[1:], quotients[2]
+        efforts = quotients[:1]
+        paired = quotients[:2]
+        g_row, g_term, f_row = factors[0], products[0], products[1]
+        partial = row[0]
         unscaled = self.g_scale == 1.0
-        effort = efforts[0]
         nonzero = 2 * size
         multiply, subtract, add, divide = np.multiply, np.subtract, np.add, np.divide
         sin, count_nonzero = np.sin, np.count_nonzero
 
         def kernel_of(states: np.ndarray, out: np.ndarray):
             x1, accel = states[0], out[0]
+            stacked = stacked_rows(states, out)
+            if stacked is not None and stacked.shape[0] != 3:
+                stacked = None
 
             def kernel() -> None:
-                multiply(scales, states, both)
-                subtract(x1, half, row_0)
-                multiply(row_0, three_pi, theta)
+                if stacked is None:
+                    multiply(leading, states, both)
+                    subtract(x1, half, partial)
+                    multiply(partial, three_pi, theta)
+                else:
+                    subtract(x1, half, accel)
+                    multiply(scales, stacked, angles)
                 sin(angles, sines)
                 if count_nonzero(both) == nonzero:
-                    divide(sincs, both, quotients)
+                    divide(sincs, both, ratios)
                 else:
                     zero = both == 0.0
-                    divide(sincs, both + zero, quotients)
-                    add(quotients, zero, quotients)
-                multiply(sixteen, sinc_1, row_0)
-                multiply(row_0, sinc_2, row_1)
-                multiply(row_1, sinc_2, row_0)
-                add(two, gain, row_1)
-                if unscaled:
-                    multiply(row_1, effort, row_3)
-                else:
-                    multiply(g_scale, row_1, row_2)
-                    multiply(row_2, effort, row_3)
-                add(row_0, row_3, accel)
+                    divide(sincs, both + zero, ratios)
+                    add(ratios, zero, ratios)
+                add(two, gain, g_row)
+                if not unscaled:
+                    multiply(g_scale, g_row, g_row)
+                multiply(factors, paired, products)
+                multiply(f_row, sinc_2, partial)
+                multiply(partial, sinc_2, partial)
+                add(partial, g_term, accel)
             return kernel
 
         return efforts, [kernel_of(states, out) for states, out in stages]

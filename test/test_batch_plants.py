@@ -147,11 +147,28 @@ def test_second_order_kernels_write_the_doubles_of_rates_columns(name, scale, si
     if name == 'mems':
         assert found is None
         return
+    check_kernels(plant, stages, found, size)
+
+
+@pytest.mark.parametrize('name, scale', [('benchmark', 1.0), ('benchmark', 1.5),
+                                         ('two_link', 1.0)])
+def test_second_order_kernels_of_stages_in_separate_buffers(name, scale):
+    plant = make_plant(name).scaled(scale)
+    n_states, half = plant.n_states, plant.n_states // 2
+    stages = [(np.empty((n_states, 16)), np.empty((half, 16))) for _ in range(2)]
+    check_kernels(plant, stages, plant._second_order_kernels(stages), 16)
+
+
+def check_kernels(plant, stages, found, size):
+    """Check the kernels of `found` write the doubles of rates_columns into the stages."""
+    half = plant.n_states // 2
     efforts, kernels = found
     assert efforts.shape == (plant.n_inputs, size) and efforts.flags.c_contiguous
     rng = np.random.default_rng(SEED + 3)
     for trial in range(4):
         states = sample_states(plant, rng, size + 8)[trial:trial + size] * 3.0 ** trial
+        if trial == 2:
+            states[0] = 0.0
         if trial == 3:
             states[-1, 0] = math.inf
         efforts[:] = rng.normal(0.0, 20.0, (plant.n_inputs, size))
@@ -249,6 +266,28 @@ def test_batch_follows_single_simulators(name, substeps):
         assert_same(batch.effort, [simulator.effort for simulator in simulators], exact)
     assert batch.t == simulators[0].t == PERIODS / 1000.0
     assert batch.alive.all() and batch.failures == {}
+
+
+@pytest.mark.parametrize('name', PLANT_NAMES)
+def test_advance_unchecked_and_measured_view_follow_single_simulators(name):
+    exact = name in EXACT_PLANTS
+    plant, simulators = simulators_of(name, substeps=2)
+    batch = BatchSimulator.of(simulators)
+    rng = np.random.default_rng(SEED + 4)
+    active = np.ones(batch.size, dtype=bool)
+    for _ in range(60):
+        measured = measured_of(plant, simulators)
+        view = batch.measured_view()
+        assert_same(view, measured, exact)
+        efforts = np.array(efforts_of(plant, measured, rng), dtype=float)
+        for simulator, effort in zip(simulators, efforts):
+            simulator.advance(effort)
+        with np.errstate(all='ignore'):
+            advanced = batch.advance_unchecked(efforts, active)
+        assert advanced.dtype == bool and advanced.all()
+        assert_same(batch.state, [simulator.state for simulator in simulators], exact)
+        assert_same(batch.effort, [simulator.effort for simulator in simulators], exact)
+    assert batch.t_ns == simulators[0].t_ns
 
 
 @pytest.mark.parametrize('name', PLANT_NAMES)

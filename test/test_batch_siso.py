@@ -318,6 +318,24 @@ def test_theorem2_efforts_equal_the_single_controllers(case):
                                rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize('law, name, rows', [(BatchTheorem1, THEOREM1, THEOREM1_CASES[
+    'everything mixed']), (BatchTheorem2, THEOREM2, THEOREM2_CASES['everything mixed'])])
+def test_a_reference_buffer_overwritten_in_place_steps_as_fresh_arrays(law, name, rows):
+    """The reference buffer a Reference's sample reuses gives the efforts of new arrays."""
+    records = recordings(name, rows)
+    fresh, reused = batch_of(law, name, rows), batch_of(law, name, rows)
+    buffer = np.array(records[0].references[0], dtype=float)
+    for k in range(300):
+        states = np.array([rec.states[k] for rec in records])
+        reference = np.array(records[0].references[k], dtype=float)
+        buffer[...] = reference
+        with np.errstate(all='ignore'):
+            expected, ok = fresh.step_unchecked(records[0].dts[k], states, reference)
+            effort, same = reused.step_unchecked(records[0].dts[k], states, buffer)
+        np.testing.assert_array_equal(effort, expected)
+        np.testing.assert_array_equal(same, ok)
+
+
 # ----------------------------------------------------------------------------- refusals
 
 

@@ -25,6 +25,7 @@ from adaptive_rbf_control.config import Scenario
 from adaptive_rbf_control.offline import (
     build_loop, disturbance_events, run_offline, RunResult, summarise)
 import numpy as np
+from plant_sims.base import PlantModel
 from plant_sims.batch import BatchSimulator
 
 #: The laws with a batch form: ``law: (module, class)``.
@@ -191,21 +192,24 @@ def _run_group(scenarios: Sequence[Scenario], duration_s: Optional[float]
     why: Dict[int, str] = {}
     alive = np.ones(size, dtype=bool)
     living = size
-    previous_ns = None
     step = getattr(law, 'step_unchecked', law.step)
+    identity = type(plant).controller_state_batch is PlantModel.controller_state_batch
     controller_state = plant.controller_state_batch
     sample_at = first.reference.sample
-    measure, advance = simulator.measured, simulator.advance
-    seconds, tick_dt, count = timebase.seconds, timebase.tick_dt, np.count_nonzero
+    measure = simulator.measured_view
+    advance = getattr(simulator, 'advance_unchecked', simulator.advance)
+    count, ns_per_s = np.count_nonzero, timebase.NS_PER_S
+    start_ns, period = simulator.t_ns, simulator.period_ns
+    first_dt = timebase.tick_dt(start_ns, None, nominal_ns)
+    later_dt = timebase.tick_dt(start_ns + period, start_ns, nominal_ns)
     with np.errstate(all='ignore'):
         for k in range(steps):
-            t_ns = simulator.t_ns
-            now = seconds(t_ns)
+            now = (start_ns + k * period) / ns_per_s
             measured = measure()
             sample = sample_at(now)
-            dt = tick_dt(t_ns, previous_ns, nominal_ns)
-            effort, ok = step(dt, controller_state(measured), sample, alive)
-            previous_ns = t_ns
+            effort, ok = step(later_dt if k else first_dt,
+                              measured if identity else controller_state(measured), sample,
+                              alive)
             if count(ok) != living:
                 for row in np.flatnonzero(alive & ~ok):
                     why[int(row)] = ('the law refused the step at t = %g s (step %d): a '
@@ -216,7 +220,7 @@ def _run_group(scenarios: Sequence[Scenario], duration_s: Optional[float]
             outputs[k] = measured[:, output_index]
             desired[k] = sample[:, 0]
             efforts[k] = effort
-            valid = advance(effort, active=alive)
+            valid = advance(effort, alive)
             if count(valid) != living:
                 for row in np.flatnonzero(alive & ~valid):
                     why[int(row)] = simulator.failures.get(int(row), 'left the valid region')

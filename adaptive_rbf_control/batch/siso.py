@@ -203,8 +203,17 @@ def _basis_of(rows: np.ndarray, scale: np.ndarray, x: np.ndarray, normalised: bo
 
 
 def _initial(controller: object) -> object:
-    """Return a copy of ``controller`` with its initial adaptive state (W(0), P(0))."""
-    restored = copy.deepcopy(controller)
+    """
+    Return a copy of ``controller`` with its initial adaptive state (W(0), P(0)).
+
+    Its networks, gains and known plant, which `reset` does not change, are shared with
+    ``controller`` rather than copied.
+    """
+    names = ('network', 'network_f', 'network_g', 'gains')
+    shared = [getattr(controller, name, None) for name in names]
+    shared.append(getattr(getattr(controller, '_input_gain', None), '__self__', None))
+    memo = {id(value): value for value in shared if value is not None}
+    restored = copy.deepcopy(controller, memo)
     restored.reset()
     return restored
 
@@ -287,6 +296,15 @@ class _KnownGain:
         self._three_pi = np.full(size, 3.0 * math.pi)
         self._two = np.full(size, 2.0)
 
+    def write_to(self, out: np.ndarray) -> None:
+        """Make ``out`` (B,) the buffer `__call__` writes into and returns."""
+        self._g = out
+
+    @property
+    def evaluator(self) -> Callable[[np.ndarray], np.ndarray]:
+        """Return the method `__call__` calls (the same g, one call less)."""
+        return self._evaluate
+
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Return g of every row of x (B, n), shape (B,) (an internal buffer)."""
         return self._evaluate(x)
@@ -324,6 +342,8 @@ class _BatchSiso:
     #: Effort entries (one input) and reference rows (one output) of a row.
     n_inputs = 1
     n_outputs = 1
+    #: The checks hold f^ in a row of their own before the norms (not checked).
+    _sums_f_hat = False
 
     def _stack(self, controllers: Sequence[object], bases: _Bases, weights: Sequence[np.ndarray],
                initial: Sequence[np.ndarray], gain: Sequence[np.ndarray],
@@ -347,6 +367,7 @@ class _BatchSiso:
                               else np.ascontiguousarray(coefficients.transpose(1, 2, 0)))
         self._shared_coefficients = shared
         self._order, self._size = order, size
+        self._reference = self._desired = self._highest = None
         self._bases = bases
         self._weights = np.array(weights, dtype=float)
         self._initial = np.array(initial, dtype=float)
@@ -381,12 +402,14 @@ class _BatchSiso:
         self._r_column = self._r[:, np.newaxis]
         self._effort = np.zeros((size, 1))
         self._clipped = np.empty((size, 1))
-        self._finite = np.empty((len(blocks) + 2, size), dtype=bool)
-        self._finite_rows = list(self._finite)
-        self._checks = np.empty((len(blocks) + 2, size))
+        extra = int(self._sums_f_hat)
+        self._checks = np.empty((len(blocks) + 2 + extra, size))
+        self._finite = np.empty(self._checks.shape, dtype=bool)
+        self._finite_rows = [row for index, row in enumerate(self._finite)
+                             if not (extra and index == 2)]
         self._u = self._checks[0]
         self._u_column = self._u[:, np.newaxis]
-        self._norms = self._checks[2:]
+        self._norms = self._checks[2 + extra:]
 
     @property
     def size(self) -> int:
@@ -485,7 +508,11 @@ class _BatchSiso:
 
         ``x`` transposed, (n, B), as `_Bases.load` returns it.
         """
-        e = np.subtract(ref[0, :self._order, np.newaxis], x, out=self._e)
+        if ref is not self._reference:
+            self._reference = ref
+            self._desired = ref[0, :self._order, np.newaxis]
+            self._highest = ref[0, self._order, ...]
+        e = np.subtract(self._desired, x, out=self._e)
         filtered = self._filtered
         if self._shared_coefficients:
             self._coefficients.dot(e, out=filtered)
@@ -586,6 +613,8 @@ class BatchTheorem1(_BatchSiso):
 
     """
 
+    _sums_f_hat = True
+
     @classmethod
     def of(cls, controllers: Sequence[Theorem1Controller], *,
            plant: Optional[object] = None,
@@ -637,7 +666,14 @@ class BatchTheorem1(_BatchSiso):
             self._input_gain = input_gain_batch
         else:
             self._input_gain = self._known_gain(controllers, plant)
-        self._f_hat = np.empty(self._size)
+        self._g_row = self._checks[1]
+        if isinstance(self._input_gain, _KnownGain):
+            self._input_gain.write_to(self._g_row)
+            self._input_gain = self._input_gain.evaluator
+        self._f_hat = self._checks[2]
+        self._summands = np.empty((2, self._size, bases.n_neurons))
+        self._summand_rows = self._summands.reshape(2 * self._size, bases.n_neurons)
+        self._sums = self._checks[2:4].reshape(-1)
         self._ones = np.ones(bases.n_neurons)
         self._a = np.empty(self._size)
         self._a_column = self._a[:, np.newaxis]
@@ -686,16 +722,6 @@ class BatchTheorem1(_BatchSiso):
         r, v = self._tracking(bases.load(states), reference)
         phi = bases.evaluate()
         weights = self._weights
-        spare = self._spare
-        ones = self._ones
-        np.multiply(weights, phi, out=spare)
-        f_hat = spare.dot(ones, out=self._f_hat)
-        g = self._input_gain(states)
-        u = np.subtract(v, f_hat, out=self._u)
-        u += reference[0, self._order, ...]
-        u /= g
-        checks = self._checks
-        np.copyto(checks[1], g)
         if self._scalar_gain:
             if dt != self._dt:
                 self._set_dt(dt)
@@ -705,8 +731,16 @@ class BatchTheorem1(_BatchSiso):
         else:
             delta = np.multiply(phi, self._r_column, out=self._delta)
             proposed = self._propose(dt, weights, delta, self._leakage(r))  # (12)
-        np.multiply(proposed, proposed, out=spare)
-        spare.dot(ones, out=checks[2])
+        summands = self._summands
+        np.multiply(weights, phi, out=summands[0])
+        np.multiply(proposed, proposed, out=summands[1])
+        self._summand_rows.dot(self._ones, out=self._sums)
+        g = self._input_gain(states)
+        if g is not self._g_row:
+            np.copyto(self._g_row, g)
+        u = np.subtract(v, self._f_hat, out=self._u)
+        u += self._highest
+        u /= g
         return self._deliver(self._accept(active))
 
 
@@ -895,7 +929,7 @@ class BatchTheorem2(_BatchSiso):
                 raised, failed = _raise_to_floor(base[:, size_f:], psi, self._g_lower, low)
                 g_hat[low] = raised
         numerator = np.subtract(v, f_hat, out=self._numerator)
-        numerator += reference[0, self._order, ...]
+        numerator += self._highest
         u1 = np.divide(numerator, g_hat, out=self._u1)  # (17)
         u = np.abs(numerator, out=self._u)
         u *= self._switch(r)
