@@ -190,11 +190,26 @@ def test_the_command_writes_the_table_best_yaml_and_figures(tmp_path, capsys):
     assert 'ros2 param load /controller' in said
 
 
-def test_a_bad_argument_is_one_line_and_status_2(capsys):
-    assert cli.main([str(EXAMPLE1), '--set', 'kq=1,2', '--workers', '1']) == 2
-    assert 'kq is not a parameter' in capsys.readouterr().err
-    assert cli.main([str(EXAMPLE1), '--workers', '1']) == 2
-    assert cli.main([str(EXAMPLE1), '--set', 'kv=1,2', '--executor', 'ftp://x']) == 2
+@pytest.mark.parametrize('arguments, reason', [
+    (['--set', 'kq=1,2'], 'kq is not a parameter'),
+    ([], 'give at least one --set'),
+    (['--set', 'kv=1,2', '--executor', 'ftp://x'], 'local or dask://HOST:PORT'),
+    (['--set', 'kv=1,2', '--duration', '1'], 'needs runs longer than rms_after_s = 2 s'),
+    (['--set', 'kv=1,2', '--objective', 'settling_s'], 'has none'),
+])
+def test_a_bad_argument_is_one_line_and_status_2(capsys, arguments, reason):
+    assert cli.main([str(EXAMPLE1), '--workers', '1', *arguments]) == 2
+    error = capsys.readouterr().err
+    assert reason in error and error.count('\n') == 1, error
+
+
+def test_an_unreachable_dask_scheduler_is_one_line(capsys, monkeypatch):
+    pytest.importorskip('distributed', reason='the dask extra is not installed')
+    monkeypatch.setattr(execute, 'CONNECT_S', 1)
+    assert cli.main([str(EXAMPLE1), '--set', 'kv=1,2', '--duration', '2.5',
+                     '--executor', 'dask://127.0.0.1:9']) == 2
+    error = capsys.readouterr().err
+    assert 'no Dask scheduler answers at tcp://127.0.0.1:9' in error, error
 
 
 @pytest.mark.parametrize('path', sorted(CONFIG.glob('**/*.yaml')), ids=lambda p: p.stem)
@@ -204,8 +219,12 @@ def test_the_command_works_on_every_scenario_file(path, tmp_path):
     base = scenario.controller[name]
     scalar = base[0] if isinstance(base, list) else base
     status = cli.main([str(path), '--set', '%s=%r,%r' % (name, scalar, 1.5 * scalar),
-                       '--duration', '0.3', '--workers', '1', '--out', str(tmp_path)])
-    assert status in (0, 1)
+                       '--duration', '0.3', '--objective', 'rms', '--workers', '1',
+                       '--out', str(tmp_path)])
+    assert status == 0
+    swept = [points.scenario_of(scenario, {name: value}).controller[name]
+             for value in (scalar, 1.5 * scalar)]
+    assert load_scenario(tmp_path / 'best.yaml').controller[name] in swept
     with (tmp_path / 'sweep.csv').open() as stream:
         assert len(list(csv.DictReader(stream))) == 2
 

@@ -21,6 +21,7 @@ from typing import List, Optional
 
 from adaptive_rbf_control import figures
 from adaptive_rbf_control.config import ConfigError, load_scenario
+from adaptive_rbf_control.offline import disturbance_events
 from adaptive_rbf_control.sweep import execute, points, table
 
 #: Where the results go without ``--out``: ``runs/sweep/<scenario name>``.
@@ -74,10 +75,30 @@ def _points(args, scenario) -> tuple:
     return axes, chosen
 
 
+def _check_objective(args, scenario) -> None:
+    """Refuse an objective no point of the sweep can have, saying what would."""
+    duration = scenario.scenario['duration_s'] if args.duration is None else args.duration
+    after = scenario.scenario['rms_after_s']
+    if args.objective == 'rms_after' and duration <= after:
+        raise ValueError('--objective rms_after needs runs longer than rms_after_s = %g s '
+                         '(the runs are %g s): give a longer --duration, or --objective rms'
+                         % (after, duration))
+    if args.objective == 'settling_s':
+        times = [time for time, _ in disturbance_events(scenario)]
+        if not times:
+            raise ValueError('--objective settling_s needs output disturbances, and %s has '
+                             'none' % scenario.path.name)
+        if min(times) > duration:
+            raise ValueError('--objective settling_s: the first disturbance is at %g s, after '
+                             'the runs end (%g s): give a longer --duration' % (
+                                 min(times), duration))
+
+
 def sweep(args) -> dict:
     """Run the sweep ``args`` describe; return what it wrote and found."""
     scenario = load_scenario(args.config)
     axes, chosen = _points(args, scenario)
+    _check_objective(args, scenario)
     if args.batch < 1:
         raise ValueError('--batch must be >= 1 (got %d)' % args.batch)
     out = args.out if args.out is not None else OUT_ROOT / scenario.name

@@ -27,6 +27,8 @@ from tqdm import tqdm
 BATCH = 256
 #: How an executor is named on the command line: ``local`` or ``dask://HOST:PORT``.
 DASK_SCHEME = 'dask://'
+#: How long a Dask scheduler has to answer (s).
+CONNECT_S = 30
 
 
 def chunks(count: int, workers: int, batch: int = BATCH) -> List[Tuple[int, int]]:
@@ -66,8 +68,8 @@ def executor_of(name: str = 'local', workers: Optional[int] = None
     Raises
     ------
     ValueError
-        For another name, or ``dask://`` without dask.distributed installed (it names the
-        extra that brings it).
+        For another name, ``dask://`` without dask.distributed installed (it names the extra
+        that brings it), or no scheduler answering there within :data:`CONNECT_S`.
 
     """
     if name == 'local':
@@ -83,7 +85,12 @@ def executor_of(name: str = 'local', workers: Optional[int] = None
         raise ValueError('--executor %s needs dask.distributed: pip install '
                          '"adaptive_rbf_control[dask]" (or: pip install distributed)' % name
                          ) from None
-    client = Client('tcp://' + name[len(DASK_SCHEME):], timeout=30)
+    address = 'tcp://' + name[len(DASK_SCHEME):]
+    try:
+        client = Client(address, timeout=CONNECT_S)
+    except (OSError, TimeoutError) as error:
+        raise ValueError('--executor %s: no Dask scheduler answers at %s (%s)' % (
+            name, address, ' '.join(str(error).split()))) from None
     try:
         yield client.get_executor()
     finally:
