@@ -194,6 +194,17 @@ class RBFNetwork:
         return self._widths.copy()
 
     @property
+    def exponent_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the exponents' rows (-2 a s^2 c, a, a |s c|^2) (N, n + 2) and s^2 (n,) (copies).
+
+        Row i times (x, |s x|^2, 1) is neuron i's exponent, with s the inputs' scale (1 /
+        sigma per input, or 1) and a_i = -1/2 (per input) or -1 / (2 sigma_i^2) (per neuron):
+        what `basis` evaluates, for batch forms that evaluate it over many rows at once.
+        """
+        return self._rows.copy(), np.array(self._scale_squared)
+
+    @property
     def normalised(self) -> bool:
         """Whether phi is normalised to sum 1."""
         return self._normalised

@@ -107,11 +107,11 @@ class _RowBases:
 
 def _exponent_rows(network: RBFNetwork, d: int) -> np.ndarray:
     """Return the rows (-2 a s^2 c, a s^2, a |s c|^2) of ``network`` over (x, x * x, 1)."""
-    rows = network._rows
+    rows, scale_squared = network.exponent_rows
     inputs = network.n_inputs
     extended = np.zeros((network.n_neurons, 2 * d + 1))
     extended[:, :inputs] = rows[:, :inputs]
-    extended[:, d:d + inputs] = np.multiply.outer(rows[:, inputs], network._scale_squared)
+    extended[:, d:d + inputs] = np.multiply.outer(rows[:, inputs], scale_squared)
     extended[:, -1] = rows[:, inputs + 1]
     return extended
 

@@ -145,61 +145,13 @@ class _Bases:
 
 def _exponent_matrix(network: RBFNetwork) -> np.ndarray:
     """Return the exponents' matrix (2 n + 1, N) of ``network`` over (x, x^2, 1)."""
-    rows, scale_squared = _exponent_rows(network)
+    rows, scale_squared = network.exponent_rows
     inputs = network.n_inputs
     matrix = np.empty((2 * inputs + 1, rows.shape[0]))
     matrix[:inputs] = rows[:, :inputs].T
     matrix[inputs:2 * inputs] = np.multiply.outer(scale_squared, rows[:, inputs])
     matrix[-1] = rows[:, inputs + 1]
     return matrix
-
-
-def _exponent_rows(network: RBFNetwork) -> tuple[np.ndarray, np.ndarray]:
-    """
-    Return the rows (-2 a s^2 c, a, a |s c|^2) of ``network`` over (x, |s x|^2, 1), and s^2.
-
-    Built from the network's centres and widths with `RBFNetwork`'s own operations; widths
-    that could be per neuron or per input (N = n) are told apart by evaluating the network.
-    """
-    centres, widths = network.centres, network.widths
-    count, inputs = centres.shape
-    if count != inputs or bool((widths == widths[0]).all()):
-        return _rows_of(centres, widths, widths.shape != (count,))
-    probe = centres.mean(axis=0) + 0.5 * widths
-    expected = network.basis(probe).copy()
-    candidates = [_rows_of(centres, widths, per_dimension) for per_dimension in (False, True)]
-    errors = [np.abs(_basis_of(rows, scale, probe, network.normalised) - expected).max()
-              for rows, scale in candidates]
-    return candidates[int(errors[1] < errors[0])]
-
-
-def _rows_of(centres: np.ndarray, widths: np.ndarray, per_dimension: bool
-             ) -> tuple[np.ndarray, np.ndarray]:
-    """Return `_exponent_rows` for widths per input (``per_dimension``) or per neuron."""
-    count, inputs = centres.shape
-    if per_dimension:
-        scale = 1.0 / widths
-        coefficient = np.full(count, -0.5)
-    else:
-        scale = np.ones(inputs)
-        coefficient = -0.5 / widths ** 2
-    scaled_centres = centres * scale
-    centre_norms = np.einsum('ij,ij->i', scaled_centres, scaled_centres)
-    rows = np.empty((count, inputs + 2))
-    rows[:, :inputs] = -2.0 * coefficient[:, np.newaxis] * scaled_centres * scale
-    rows[:, inputs] = coefficient
-    rows[:, inputs + 1] = coefficient * centre_norms
-    return rows, scale * scale
-
-
-def _basis_of(rows: np.ndarray, scale: np.ndarray, x: np.ndarray, normalised: bool
-              ) -> np.ndarray:
-    """Return phi(x) of one network's `_exponent_rows` (to tell its widths apart)."""
-    exponent = rows @ np.concatenate((x, [np.dot(x * x, scale), 1.0]))
-    if normalised:
-        phi = np.exp(exponent - exponent.max())
-        return phi / phi.sum()
-    return np.exp(np.minimum(exponent, 0.0))
 
 
 def _initial(controller: object) -> object:
