@@ -22,7 +22,7 @@ from adaptive_rbf_control.timebase import NS_PER_S
 import numpy as np
 from plant_sims.base import ArrayLike, PlantModel
 from plant_sims.disturbances import OutputDisturbance
-from plant_sims.integrator import Simulator
+from plant_sims.integrator import Simulator, Timeline
 
 
 def _count(name: str, value: object, low: int) -> int:
@@ -61,7 +61,7 @@ def _simulator_difference(first: Simulator, other: Simulator) -> Optional[str]:
     return None
 
 
-class BatchSimulator:
+class BatchSimulator(Timeline):
     """
     Advance B copies of one plant a controller period at a time, as B `Simulator` objects would.
 
@@ -419,11 +419,6 @@ class BatchSimulator:
         return self._plant._measured_columns(self._states, self._efforts)
 
     @property
-    def plant(self) -> PlantModel:
-        """Return the plant simulated."""
-        return self._plant
-
-    @property
     def state(self) -> np.ndarray:
         """Return the physical states at `t`, shape (B, n_states) (a new array)."""
         return self._states.T.copy()
@@ -447,38 +442,3 @@ class BatchSimulator:
     def size(self) -> int:
         """Return the number of rows, B."""
         return self._size
-
-    @property
-    def step_index(self) -> int:
-        """Return the number of periods advanced, k (shared by every row)."""
-        return self._step_index
-
-    @property
-    def t_ns(self) -> int:
-        """Return the simulation time in integer nanoseconds, exactly k * period_ns."""
-        return self._step_index * self._period_ns
-
-    @property
-    def t(self) -> float:
-        """Return the simulation time (s), t_ns / 1e9."""
-        return self.t_ns / NS_PER_S
-
-    @property
-    def period_ns(self) -> int:
-        """Return the controller period (ns)."""
-        return self._period_ns
-
-    @property
-    def dt(self) -> float:
-        """Return the controller period (s)."""
-        return self._period_ns / NS_PER_S
-
-    @property
-    def substeps(self) -> int:
-        """Return the number of RK4 substeps per period."""
-        return self._substeps
-
-    @property
-    def disturbances(self) -> tuple[OutputDisturbance, ...]:
-        """Return the output disturbances applied."""
-        return self._disturbances

@@ -15,7 +15,57 @@ def _is_integer(value: object) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
-class Simulator:
+class Timeline:
+    """
+    The time of a fixed-step simulation: its plant, period, substeps, disturbances and step.
+
+    The base of `Simulator` and `plant_sims.batch.BatchSimulator`, which set ``_plant``,
+    ``_period_ns``, ``_substeps``, ``_disturbances`` and ``_step_index``; time is the integer
+    step k, and t_ns = k * period_ns exactly.
+    """
+
+    @property
+    def plant(self) -> PlantModel:
+        """Return the plant simulated."""
+        return self._plant
+
+    @property
+    def step_index(self) -> int:
+        """Return the number of periods advanced, k."""
+        return self._step_index
+
+    @property
+    def t_ns(self) -> int:
+        """Return the simulation time in integer nanoseconds, exactly k * period_ns."""
+        return self._step_index * self._period_ns
+
+    @property
+    def t(self) -> float:
+        """Return the simulation time (s), t_ns / 1e9."""
+        return self.t_ns / NS_PER_S
+
+    @property
+    def period_ns(self) -> int:
+        """Return the controller period (ns)."""
+        return self._period_ns
+
+    @property
+    def dt(self) -> float:
+        """Return the controller period (s)."""
+        return self._period_ns / NS_PER_S
+
+    @property
+    def substeps(self) -> int:
+        """Return the number of RK4 substeps per period."""
+        return self._substeps
+
+    @property
+    def disturbances(self) -> tuple[OutputDisturbance, ...]:
+        """Return the output disturbances applied."""
+        return self._disturbances
+
+
+class Simulator(Timeline):
     """
     Advance a plant one controller period at a time: RK4 substeps, effort held, disturbances.
 
@@ -201,11 +251,6 @@ class Simulator:
         return self._plant.to_joint_state(self._state, self._effort)
 
     @property
-    def plant(self) -> PlantModel:
-        """Return the plant simulated."""
-        return self._plant
-
-    @property
     def state(self) -> np.ndarray:
         """Return the physical state at `t` (a new array)."""
         return np.array(self._state)
@@ -214,38 +259,3 @@ class Simulator:
     def effort(self) -> np.ndarray:
         """Return the effort held over the last period (zeros before the first `advance`)."""
         return np.array(self._effort)
-
-    @property
-    def step_index(self) -> int:
-        """Return the number of periods advanced, k."""
-        return self._step_index
-
-    @property
-    def t_ns(self) -> int:
-        """Return the simulation time in integer nanoseconds, exactly k * period_ns."""
-        return self._step_index * self._period_ns
-
-    @property
-    def t(self) -> float:
-        """Return the simulation time (s), t_ns / 1e9."""
-        return self.t_ns / NS_PER_S
-
-    @property
-    def period_ns(self) -> int:
-        """Return the controller period (ns)."""
-        return self._period_ns
-
-    @property
-    def dt(self) -> float:
-        """Return the controller period (s)."""
-        return self._period_ns / NS_PER_S
-
-    @property
-    def substeps(self) -> int:
-        """Return the number of RK4 substeps per period."""
-        return self._substeps
-
-    @property
-    def disturbances(self) -> tuple[OutputDisturbance, ...]:
-        """Return the output disturbances applied."""
-        return self._disturbances
