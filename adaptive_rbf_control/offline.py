@@ -17,7 +17,7 @@ from array import array
 import dataclasses
 from dataclasses import dataclass, field
 import math
-from typing import Callable, NamedTuple, Optional, Sequence
+from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
 from adaptive_rbf_control import factory, metrics, timebase
 from adaptive_rbf_control.config import Scenario
@@ -90,6 +90,28 @@ class RunResult:
             't', 'output', 'reference', 'effort', 'internals', 'state')})
 
 
+def ticks(scenario: Scenario, duration_s: Optional[float] = None) -> Tuple[int, int]:
+    """
+    Return the loop's period (ns) and its number of ticks over ``duration_s`` (or the scenario's).
+
+    Raises
+    ------
+    ValueError
+        If the controller, the simulator and the reference run at different rates (the
+        lockstep loop needs one period: the reference publishes the sample a period ahead).
+
+    """
+    nominal_ns = timebase.period_ns(scenario.controller['rate_hz'])
+    for name, section in ((scenario.simulator_name, scenario.simulator),
+                          ('reference', scenario.reference)):
+        if timebase.period_ns(section['rate_hz']) != nominal_ns:
+            raise ValueError('%s: controller rate_hz (%g) and %s rate_hz (%g) must be equal'
+                             % (scenario.path, scenario.controller['rate_hz'], name,
+                                section['rate_hz']))
+    duration_s = scenario.scenario['duration_s'] if duration_s is None else duration_s
+    return nominal_ns, int(round(duration_s * timebase.NS_PER_S / nominal_ns))
+
+
 def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
                 progress: Optional[Callable[[float], None]] = None,
                 progress_every_s: float = 1.0) -> RunResult:
@@ -116,15 +138,7 @@ def run_offline(scenario: Scenario, duration_s: Optional[float] = None,
 
     """
     plant, controller, controller_input, reference, simulator = build_loop(scenario)
-    nominal_ns = timebase.period_ns(scenario.controller['rate_hz'])
-    for name, section in ((scenario.simulator_name, scenario.simulator),
-                          ('reference', scenario.reference)):
-        if timebase.period_ns(section['rate_hz']) != nominal_ns:
-            raise ValueError('%s: controller rate_hz (%g) and %s rate_hz (%g) must be equal'
-                             % (scenario.path, scenario.controller['rate_hz'], name,
-                                section['rate_hz']))
-    duration_s = scenario.scenario['duration_s'] if duration_s is None else duration_s
-    steps = int(round(duration_s * timebase.NS_PER_S / nominal_ns))
+    nominal_ns, steps = ticks(scenario, duration_s)
     report_every = max(1, int(round(progress_every_s * timebase.NS_PER_S / nominal_ns)))
 
     names = tuple(controller.internal_names)

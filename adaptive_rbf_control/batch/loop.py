@@ -23,7 +23,7 @@ from typing import Dict, List, Optional, Sequence
 from adaptive_rbf_control import metrics, timebase
 from adaptive_rbf_control.config import Scenario
 from adaptive_rbf_control.offline import (
-    build_loop, disturbance_events, run_offline, RunResult, summarise)
+    build_loop, disturbance_events, run_offline, RunResult, summarise, ticks)
 import numpy as np
 from plant_sims.base import PlantModel
 from plant_sims.batch import BatchSimulator
@@ -174,13 +174,10 @@ def _run_group(scenarios: Sequence[Scenario], duration_s: Optional[float]
     law, simulator, first = built
     scenario = scenarios[0]
     plant = first.plant
-    nominal_ns = timebase.period_ns(scenario.controller['rate_hz'])
-    for name, section in ((scenario.simulator_name, scenario.simulator),
-                          ('reference', scenario.reference)):
-        if timebase.period_ns(section['rate_hz']) != nominal_ns:
-            return None
-    seconds = scenario.scenario['duration_s'] if duration_s is None else duration_s
-    steps = int(round(seconds * timebase.NS_PER_S / nominal_ns))
+    try:
+        nominal_ns, steps = ticks(scenario, duration_s)
+    except ValueError:
+        return None
     size = len(scenarios)
     output_index = list(plant.output_index)
     if output_index == list(range(output_index[0], output_index[-1] + 1)):
