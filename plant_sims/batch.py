@@ -22,7 +22,7 @@ from adaptive_rbf_control.timebase import NS_PER_S
 import numpy as np
 from plant_sims.base import ArrayLike, PlantModel
 from plant_sims.disturbances import OutputDisturbance
-from plant_sims.integrator import Simulator, Timeline
+from plant_sims.integrator import bound_disturbances, Simulator, Timeline
 
 
 def _count(name: str, value: object, low: int) -> int:
@@ -143,16 +143,10 @@ class BatchSimulator(Timeline):
         self._h = self._period_ns / NS_PER_S / self._substeps
         self._check = bool(check_valid)
         self._disturbances = tuple(disturbances)
+        self._bound = bound_disturbances(self._disturbances, plant)
         t_ns = self.t_ns
-        self._bound = []
-        for disturbance in self._disturbances:
-            if not isinstance(disturbance, OutputDisturbance):
-                raise ValueError(f'disturbances must be OutputDisturbance objects (got '
-                                 f'{disturbance!r})')
-            magnitudes = disturbance.magnitudes(plant.n_outputs)
-            targets = tuple((index, magnitude) for index, magnitude
-                            in zip(plant.output_index, magnitudes) if magnitude != 0.0)
-            self._bound.append([disturbance, targets, disturbance.profile(t_ns)])
+        for entry in self._bound:
+            entry[2] = entry[0].profile(t_ns)
         self._alive = np.ones(self._size, dtype=bool)
         self._failures = {}
         self._effort_shape = (self._size, plant.n_inputs)

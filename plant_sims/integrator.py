@@ -15,6 +15,31 @@ def _is_integer(value: object) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
+def bound_disturbances(disturbances: Iterable[OutputDisturbance], plant: PlantModel) -> list:
+    """
+    Return [disturbance, ((state index, magnitude), ...), 0.0] of each disturbance.
+
+    The pairs are the plant's output states the disturbance moves and by how much; the last
+    entry is its profile at the last tick, 0 before the first, which the simulator keeps.
+
+    Raises
+    ------
+    ValueError
+        If one is not an `OutputDisturbance`.
+
+    """
+    bound = []
+    for disturbance in disturbances:
+        if not isinstance(disturbance, OutputDisturbance):
+            raise ValueError(f'disturbances must be OutputDisturbance objects (got '
+                             f'{disturbance!r}); use parse_disturbances for config')
+        magnitudes = disturbance.magnitudes(plant.n_outputs)
+        targets = tuple((index, magnitude) for index, magnitude
+                        in zip(plant.output_index, magnitudes) if magnitude != 0.0)
+        bound.append([disturbance, targets, 0.0])
+    return bound
+
+
 class Timeline:
     """
     The time of a fixed-step simulation: its plant, period, substeps, disturbances and step.
@@ -131,16 +156,7 @@ class Simulator(Timeline):
         self._effort = (0.0,) * plant.n_inputs
         self._step_index = 0
         self._disturbances = tuple(disturbances)
-        # Per disturbance: [disturbance, ((state index, magnitude), ...), profile at t_k].
-        self._bound = []
-        for disturbance in self._disturbances:
-            if not isinstance(disturbance, OutputDisturbance):
-                raise ValueError(f'disturbances must be OutputDisturbance objects (got '
-                                 f'{disturbance!r}); use parse_disturbances for config')
-            magnitudes = disturbance.magnitudes(plant.n_outputs)
-            targets = tuple((index, magnitude) for index, magnitude
-                            in zip(plant.output_index, magnitudes) if magnitude != 0.0)
-            self._bound.append([disturbance, targets, 0.0])
+        self._bound = bound_disturbances(self._disturbances, plant)
         # A disturbance already active at t = 0 (a step at time 0) displaces the initial state.
         self._state, profiles = self._disturbed(self._state, 0)
         for entry, profile in zip(self._bound, profiles):
