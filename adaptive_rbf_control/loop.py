@@ -13,6 +13,7 @@ Its parts work alone: `TaylorShift`, `ReferenceHold`, `SetPointBlend`, `SetPoint
 loop".
 """
 
+import bisect
 import math
 import struct
 import time
@@ -125,9 +126,12 @@ class TaylorShift:
 
 class ReferenceHold:
     """
-    The reference the loop follows: the latest message's first point and, by instant, points.
+    The reference the loop follows: the latest message's points and, by instant, points.
 
-    The latest message's last point is kept too: the one :class:`SetPointHold` holds.
+    In wall time a message replaces the one before (as a trajectory replaces the one
+    joint_trajectory_controller follows): the loop follows its latest point at or before the
+    state's instant (`moved_to`), and the message is valid as long as it reaches that instant
+    (`covers`). Its last point is the one :class:`SetPointHold` holds.
 
     Parameters
     ----------
@@ -146,6 +150,8 @@ class ReferenceHold:
         Its instant (-1 without one).
     last_point : tuple or None
         The latest message's last point (its fields; the first for a message of one point).
+    last_ns : int
+        Its instant (-1 without one).
     held : dict of int to numpy.ndarray
         The points by instant, oldest first (instants never go back).
 
@@ -159,22 +165,32 @@ class ReferenceHold:
         self.point: Optional[Fields] = None
         self.point_ns = -1
         self.last_point: Optional[Fields] = None
+        self.last_ns = -1
         self.held: Dict[int, np.ndarray] = {}
         self._until_ns = -1  # the latest instant held so far
+        self._points: Sequence[Fields] = ()  # the latest message's, and their instants
+        self._instants: List[int] = []
 
     def add(self, stamp_ns: int, times_from_start: Sequence[int],
             points: Sequence[Fields]) -> int:
         """
         Take a checked message's points; return the instant of its first.
 
-        Points at instants held already, or passed, are skipped: the reference node sending
-        steps again.
+        By instant, points at instants held already, or passed, are skipped: the reference
+        node sending steps again. Otherwise the message replaces the one before.
         """
         first_ns = stamp_ns + times_from_start[0]
         self.point = points[0]
         self.point_ns = first_ns
         self.last_point = points[-1]
-        if self._by_instant:
+        self.last_ns = stamp_ns + times_from_start[-1]
+        if not self._by_instant:
+            if len(points) > 1:
+                self._points = points
+                self._instants = [stamp_ns + offset for offset in times_from_start]
+            else:
+                self._points = ()
+        else:
             held = self.held
             for offset, fields in zip(times_from_start, points):
                 t_ns = stamp_ns + offset
@@ -192,17 +208,31 @@ class ReferenceHold:
             del held[next(iter(held))]
         return t_ns in held
 
+    def covers(self, t_ns: int) -> bool:
+        """Tell whether the latest message reaches the instant ``t_ns``."""
+        return self.point is not None and self.last_ns >= t_ns
+
     def moved_to(self, t_ns: int) -> np.ndarray:
-        """Return the latest point moved to the instant ``t_ns`` (:class:`TaylorShift`)."""
-        return self._shift.array(self.point, t_ns - self.point_ns)
+        """
+        Return the latest message's point for the instant ``t_ns``, moved to it.
+
+        The point is the latest at or before ``t_ns`` (the first, if all are after), moved by
+        :class:`TaylorShift`.
+        """
+        if not self._points:
+            return self._shift.array(self.point, t_ns - self.point_ns)
+        k = max(bisect.bisect_right(self._instants, t_ns) - 1, 0)
+        return self._shift.array(self._points[k], t_ns - self._instants[k])
 
     def clear(self) -> None:
         """Forget every point: a new time base."""
         self.point = None
         self.point_ns = -1
         self.last_point = None
+        self.last_ns = -1
         self.held.clear()
         self._until_ns = -1
+        self._points = ()
 
 
 def _polynomial(coefficients: Sequence[float], s: float) -> float:
@@ -675,8 +705,11 @@ class ControllerLoop:
             msg = msg._replace(name=self.joints, position=position, velocity=velocity)
         self.state = msg
         self.state_ns = stamp_ns
-        if self.sim_time and self.references.drop_before(stamp_ns):
-            self._fed('reference', now_ns)
+        if self.sim_time:
+            if self.references.drop_before(stamp_ns):
+                self._fed('reference', now_ns)
+        elif self.references.covers(stamp_ns):
+            self._fed('reference', now_ns)  # the samples sent ahead are valid until their end
         if self.trigger != 'state':
             return
         if stamp_ns == self.computed_ns:
@@ -706,11 +739,11 @@ class ControllerLoop:
         stamps.accept(last_ns)
         self._fed('reference', now_ns)
         self.trajectory = self._next_trajectory = None  # a stream of samples takes over
-        first_ns = self.references.add(stamp_ns, offsets, points)
+        self.references.add(stamp_ns, offsets, points)
         if (self.trigger != 'state' or self.state is None
                 or self.state_ns == self.computed_ns):
             return
-        if self.sim_time or first_ns >= self.state_ns:
+        if self.sim_time or last_ns >= self.state_ns:
             self._compute_on_state(now_ns)
 
     def _sparse(self, offsets: Sequence[int]) -> bool:
@@ -950,8 +983,8 @@ class ControllerLoop:
         """Start a stale episode of ``topic``: forget what belonged to the old time base."""
         holds = topic == 'reference' and self._holding()
         if holds:
-            self.hold.arm(self.references.last_point[0], self.references.point,
-                          self.references.point_ns)
+            references = self.references
+            self.hold.arm(references.last_point[0], references.last_point, references.last_ns)
         if self.sim_time:
             action = 'waiting (simulated time: nothing is integrated without an effort)'
         elif not self.clock.ticks:

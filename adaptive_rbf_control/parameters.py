@@ -350,14 +350,18 @@ REFERENCE = (
        choices=REFERENCE_KINDS),
     _p('order', 2, 'highest derivative published (the relative degree n)', read_only=True,
        low=0, high=3),
-    _p('rate_hz', 1000.0, "publishing rate in wall time (Hz); in lockstep the simulator's "
-       'rate: the samples published ahead on each /clock are a period apart',
+    _p('rate_hz', 1000.0, "the samples' rate (Hz): a message carries the samples of "
+       "several steps, a period apart; in lockstep the simulator's rate", read_only=True,
+       low=1.0, high=10000.0),
+    _p('publish_rate_hz', CLOCK_RATE_HZ, 'wall time: messages a second (Hz), each with the '
+       'samples from the current step to look_ahead_s ahead, which the controller follows '
+       'until the next; ignored with use_sim_time (the messages go out on /clock)',
        read_only=True, low=1.0, high=10000.0),
-    _p('look_ahead_s', 2.0 / CLOCK_RATE_HZ, 'lockstep: on each /clock, the samples up to this '
-       'far ahead of it not published yet go out in one message (s, rounded to whole periods, '
-       "at least one); must be at least the simulator's /clock period (1/clock_rate_hz), and "
-       "the two together within the controller's stamp_tolerance_s",
-       read_only=True, **POSITIVE, high=1.0),
+    _p('look_ahead_s', 2.0 / CLOCK_RATE_HZ, 'how far ahead a message carries the samples (s, '
+       'rounded to whole periods of rate_hz, at least one): in wall time from the current step, '
+       'at least 1/publish_rate_hz; in lockstep, on each /clock, those not published yet, at '
+       "least the simulator's /clock period (1/clock_rate_hz); within the controller's "
+       'stamp_tolerance_s', read_only=True, **POSITIVE, high=1.0),
     _p('start_with_loop', True, 'wall time: publish y_d(0) until the first message on '
        'controller/internals (the loop closing: the first tick; published whatever effort_output '
        'is) and count t from it (true), or count t from the first subscriber of reference '

@@ -9,9 +9,14 @@ running controller to the value it has and asks for a parameter's description, a
 set`` and ``ros2 service call`` would (their answer times are kept).
 
 ``python -m benchmarks.realtime command NODE NAME VALUE`` is that process.
+
+`run_floor` is the machine's floor under the same loads: ``python -m benchmarks.realtime floor
+S``, a thread with no ROS and no work at the loop's priority (SCHED_FIFO 50) that sleeps to
+each deadline of a 1 kHz grid, its tick intervals counted as the loop's.
 """
 
 import json
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -19,6 +24,8 @@ import sys
 import threading
 import time
 from typing import Dict, List, Optional
+
+import numpy as np
 
 #: The loads, in the order they are run.
 LOADS = ('quiet', 'cpu', 'cpu+ros')
@@ -115,6 +122,53 @@ def run_case(config: Path, load: str, duration_s: float, directory: Path,
     return summary
 
 
+def floor(duration_s: float, rate_hz: float = 1000.0, priority: int = 50) -> dict:
+    """
+    Tick a bare thread on a ``rate_hz`` grid for ``duration_s``; return its timing.
+
+    It takes SCHED_FIFO ``priority`` where the system allows it (``priority_taken`` says),
+    sleeps to each deadline and keeps the time it woke: ``missed_ticks`` by the loop's rule
+    (an interval of about k periods, or more than 1.5, misses k - 1), ``longest_interval_s``
+    and ``jitter_p999_s`` (|interval - period|), as the scenario's summary has them.
+    """
+    from adaptive_rbf_control import metrics
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        taken = True
+    except (OSError, AttributeError):
+        taken = False
+    period_ns = round(1e9 / rate_hz)
+    ticks = max(2, int(duration_s * rate_hz))
+    woke = np.zeros(ticks, dtype=np.int64)
+    deadline_ns = time.monotonic_ns()
+    for k in range(ticks):
+        deadline_ns += period_ns
+        wait_ns = deadline_ns - time.monotonic_ns()
+        if wait_ns > 0:
+            time.sleep(wait_ns / 1e9)
+        woke[k] = time.monotonic_ns()
+    intervals = np.diff(woke) / 1e9
+    period = period_ns / 1e9
+    return {'priority_taken': taken, 'ticks': ticks,
+            'missed_ticks': metrics.missed_ticks(woke / 1e9, period),
+            'longest_interval_s': float(intervals.max()),
+            'jitter_p999_s': float(np.percentile(np.abs(intervals - period), 99.9))}
+
+
+def run_floor(load: str, duration_s: float) -> dict:
+    """Run `floor` in its own process under ``load``; return its timing."""
+    with Load(load):
+        done = subprocess.run([sys.executable, '-m', 'benchmarks.realtime', 'floor',
+                               repr(float(duration_s))], capture_output=True, text=True,
+                              timeout=duration_s + CASE_SLACK_S)
+    if done.returncode != 0:
+        raise RuntimeError('floor failed (%d): %s' % (done.returncode, done.stderr[-2000:]))
+    found = json.loads(done.stdout)
+    if not math.isfinite(found['longest_interval_s']):
+        raise RuntimeError('floor: no interval measured')
+    return found
+
+
 def command(node: str, name: str, value: str) -> dict:
     """Set ``node``'s parameter ``name`` to the double ``value`` and describe it; time both."""
     import rclpy
@@ -145,13 +199,17 @@ def command(node: str, name: str, value: str) -> dict:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """``command NODE NAME VALUE``: print the answer times as JSON."""
+    """``command NODE NAME VALUE`` or ``floor S``: print what it measured as JSON."""
     args = sys.argv[1:] if argv is None else argv
-    if len(args) != 4 or args[0] != 'command':
-        print('usage: python -m benchmarks.realtime command NODE NAME VALUE', file=sys.stderr)
-        return 2
-    print(json.dumps(command(*args[1:])))
-    return 0
+    if len(args) == 4 and args[0] == 'command':
+        print(json.dumps(command(*args[1:])))
+        return 0
+    if len(args) == 2 and args[0] == 'floor':
+        print(json.dumps(floor(float(args[1]))))
+        return 0
+    print('usage: python -m benchmarks.realtime command NODE NAME VALUE | floor S',
+          file=sys.stderr)
+    return 2
 
 
 if __name__ == '__main__':

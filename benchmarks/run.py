@@ -378,6 +378,15 @@ def bench_realtime(settings: Settings, directory: Path) -> Section:
     for config in settings.realtime_scenarios:
         gain = ['/controller', 'kv', repr(float(load_scenario(config).controller['kv']))]
         quiet_rms = None
+        floors = {}
+        for load in ('quiet', 'cpu'):
+            _log('realtime floor, %s' % load)
+            floors[load] = found = realtime.run_floor(load, settings.realtime_s)
+            rows.append(('bare thread (before %s)' % config.name, load,
+                         'SCHED_FIFO 50' if found['priority_taken'] else 'normal',
+                         '%.2f' % (100.0 * found['missed_ticks'] / found['ticks']),
+                         '%.2f' % (found['longest_interval_s'] * 1e3),
+                         '%.2f' % (found['jitter_p999_s'] * 1e3)) + ('',) * 5)
         for load in settings.realtime_loads:
             for label, options in REALTIME_OPTIONS.items():
                 if 'lock_memory' in label and (load != 'cpu' or not settings.realtime_gc):
@@ -393,6 +402,7 @@ def bench_realtime(settings: Settings, directory: Path) -> Section:
                     missed_pct = 100.0 * summary['missed_ticks'] / max(summary['ticks'], 1)
                     ratio = rms / quiet_rms if quiet_rms else math.nan
                     trips = sum(summary['watchdog_trips'].values())
+                    bare = floors['cpu']
                     ok = (missed_pct < RT_MISSED_PCT_TARGET
                           and summary['longest_interval_s'] <= RT_INTERVAL_TARGET_S
                           and trips == 0 and ratio <= RT_RMS_RATIO_TARGET)
@@ -400,10 +410,13 @@ def bench_realtime(settings: Settings, directory: Path) -> Section:
                         'real time, %s, options on, a CPU-bound process on every core: '
                         'missed %.2f %% (target < %g %%), longest interval %.2f ms (target '
                         '<= %g ms), %d watchdog trips (target 0), RMS e after %.2fx the quiet '
-                        "run's (target <= %gx): %s" % (
+                        "run's (target <= %gx): %s; the bare thread under the same load: "
+                        'missed %.2f %%, longest interval %.2f ms' % (
                             config.name, missed_pct, RT_MISSED_PCT_TARGET,
                             summary['longest_interval_s'] * 1e3, RT_INTERVAL_TARGET_S * 1e3,
-                            trips, ratio, RT_RMS_RATIO_TARGET, _verdict(ok)))
+                            trips, ratio, RT_RMS_RATIO_TARGET, _verdict(ok),
+                            100.0 * bare['missed_ticks'] / bare['ticks'],
+                            bare['longest_interval_s'] * 1e3))
     if settings.realtime_gc:
         for mode in ('slack', 'freeze', 'python'):
             _log('realtime gc %s' % mode)
@@ -426,6 +439,10 @@ def bench_realtime(settings: Settings, directory: Path) -> Section:
             'controller / simulator; RMS e after rms_after_s and max |e| over the run; CPU in '
             'percent of a core, controller / simulator / reference.' % (
                 settings.realtime_s, realtime.COMMAND_PERIOD_S))
+    text += (" The bare thread rows are the machine's floor, measured before each scenario's "
+             'cases under the same loads: `python -m benchmarks.realtime floor %g`, a thread '
+             'with no ROS and no work at SCHED_FIFO 50 that sleeps to each deadline of a 1 kHz '
+             "grid, its intervals counted as the loop's." % settings.realtime_s)
     return Section('Real time under load', text, table(
         ('scenario', 'load', 'options', 'missed %', 'longest interval ms',
          'jitter p99.9 ms', 'watchdog trips', 'RMS e after', 'max abs e', 'CPU %',

@@ -32,6 +32,16 @@ def test_period_stats_counts_missed_ticks_and_jitter():
     assert stats['jitter_max'] == pytest.approx(2e-3)
 
 
+def test_the_machines_floor_is_a_bare_thread_timed_as_the_loop():
+    """``benchmarks.realtime floor S``: its own process (it takes SCHED_FIFO), one JSON line."""
+    from benchmarks import realtime
+    found = realtime.run_floor('quiet', 0.3)
+    assert set(found) == {'priority_taken', 'ticks', 'missed_ticks', 'longest_interval_s',
+                          'jitter_p999_s'}
+    assert found['ticks'] == 300 and 0 <= found['missed_ticks'] < 300
+    assert 0.5e-3 < found['longest_interval_s'] < 1.0 and found['jitter_p999_s'] >= 0.0
+
+
 def test_report_has_the_expected_sections_and_columns(tmp_path, capsys):
     out = tmp_path / 'BENCHMARKS.md'
     assert run.main(['--sections', 'core', '--ticks', '30', '--repeats', '1',

@@ -166,6 +166,29 @@ def test_latest_point_moved_to_the_states_instant():
                                           2.0 + 4.0 * 5e-4, 4.0])
 
 
+def test_wall_time_follows_the_latest_messages_point_for_the_instant():
+    """A message of several samples: the one at or before the instant, moved to it."""
+    hold = ReferenceHold(TaylorShift(1), by_instant=False)
+    hold.add(1_000_000, (0, 1_000_000, 2_000_000),
+             (point(1.0, 2.0), point(2.0, 4.0), point(3.0, 8.0)))
+    assert (hold.point_ns, hold.last_ns, hold.last_point) == (1_000_000, 3_000_000,
+                                                              point(3.0, 8.0))
+    for t_ns, (y, dy, from_ns) in {2_500_000: (2.0, 4.0, 2_000_000),
+                                   2_000_000: (2.0, 4.0, 2_000_000),
+                                   500_000: (1.0, 2.0, 1_000_000),  # before: the first
+                                   5_000_000: (3.0, 8.0, 3_000_000)}.items():
+        np.testing.assert_allclose(hold.moved_to(t_ns)[0], [y + dy * (t_ns - from_ns) / NS_PER_S,
+                                                            dy, 0.0], rtol=0, atol=1e-15)
+    assert hold.covers(3_000_000) and not hold.covers(3_000_001)
+    assert hold.held == {}
+    # The next message replaces it, a one-point message too.
+    hold.add(4_000_000, (0,), (point(7.0),))
+    assert hold.moved_to(2_000_000)[0].tolist() == [7.0, 0.0, 0.0]
+    assert hold.covers(4_000_000) and not hold.covers(4_000_001)
+    hold.clear()
+    assert not hold.covers(0) and hold.last_ns == -1
+
+
 # ---------------------------------------------------------------------- tick clock
 @pytest.mark.parametrize('interval, missed, late', [
     (1.0, 0, 0), (1.4, 0, 0), (1.5, 1, 0), (1.6, 1, 1), (2.0, 1, 1), (3.0, 2, 1),
@@ -628,6 +651,45 @@ def test_a_lost_reference_is_held_from_where_the_plant_is(name, trigger):
     assert [severity for severity, _ in out.logs] == ['warning']
     assert out.logs[0][1].startswith('no valid reference for 0.02 s: holding its last point')
     assert out.reports == 1
+
+
+@pytest.mark.parametrize('trigger', ['timer', 'state'])
+def test_wall_time_samples_sent_ahead_are_followed_until_their_end(trigger):
+    """
+    Samples sent ahead are valid until the last one's instant; the watchdog runs from there.
+
+    The messages are the samples from their step on, as the reference node's, further apart
+    than the timeout: each tick takes the sample of its instant, and the lost reference holds
+    the last sample.
+    """
+    loop, out, tape, plant, reference = scenario_loop('example1_f_g_unknown', trigger=trigger)
+    every, ahead, messages = 25, 50, 4
+    assert every * PERIOD_NS > TIMEOUT_NS
+    offsets = tuple(j * PERIOD_NS for j in range(ahead + 1))
+    for k in range(300):
+        t_ns = k * PERIOD_NS
+        if trigger == 'state':
+            loop.watch(t_ns)
+        if k % every == 0 and k < every * messages:
+            samples = tuple(fields(reference.sample((t_ns + offset) / NS_PER_S).copy())
+                            for offset in offsets)
+            sec, nanosec = divmod(t_ns, NS_PER_S)
+            loop.on_reference(cdr.TrajectorySample(sec, nanosec, plant.output_names, samples,
+                                                   offsets), t_ns, t_ns)
+            end_ns = t_ns + offsets[-1]
+        loop.on_state(joint_state(plant, moving(plant, t_ns), t_ns), t_ns, t_ns)
+        if trigger == 'timer':
+            loop.on_timer(t_ns, t_ns)
+    assert len(tape.steps) == 300
+    followed = [step for step in tape.steps if step[0] <= end_ns]
+    assert len(followed) == end_ns // PERIOD_NS + 1 and not any(step[1] for step in followed)
+    for t_ns, _, _, _, array in followed:
+        assert array.tolist() == reference.sample(t_ns / NS_PER_S).tolist()
+    held = tape.held()
+    assert end_ns + TIMEOUT_NS <= held[0][0] <= end_ns + TIMEOUT_NS + 2 * PERIOD_NS
+    assert [severity for severity, _ in out.logs] == ['warning']
+    assert out.logs[0][1].startswith('no valid reference for 0.02 s: holding its last point')
+    assert loop.hold.point.tolist() == reference.sample(end_ns / NS_PER_S)[:, 0].tolist()
 
 
 @pytest.mark.parametrize('trigger', ['timer', 'state'])

@@ -290,6 +290,10 @@ def test_bad_configuration_is_one_line(node_processes, tmp_path):
                   'controller: command line: law theorem3 does not fit plant benchmark'),
         'state': ((*SIMULATOR, 'siso_sim', '--ros-args', '-p', 'initial_state:=[1.0]'),
                   'siso_sim: command line: initial_state must have 2 values'),
+        'look_ahead': ((*REFERENCE, '--ros-args', '-p', 'look_ahead_s:=0.005'),
+                       'reference: command line: look_ahead_s: in wall time the samples of a '
+                       'message must last until the next: at least 1/publish_rate_hz = 0.01 s '
+                       '(got 0.005 s, 5 periods of rate_hz)'),
     }
     processes = {name: node_processes(name, *args) for name, (args, _) in cases.items()}
     for name, (_, expected) in cases.items():
@@ -374,9 +378,8 @@ def test_reference_publishes_ahead_of_clock(node_processes, probe):
     _assert_clean_exit(reference_node, reference_node.stop())
 
 
-def _sine_t_ns(msg) -> int:
-    """Return t (ns, in [0, 1 s)) of the default y_d = sin(2 pi t) from its y_d and y_d'."""
-    point, = msg.points
+def _sine_t_ns(point) -> int:
+    """Return t (ns, in [0, 1 s)) of the default y_d = sin(2 pi t) from a point's y_d, y_d'."""
     turns = math.atan2(point.positions[0], point.velocities[0] / (2.0 * math.pi)) / (2 * math.pi)
     return round((turns % 1.0) * timebase.NS_PER_S)
 
@@ -391,11 +394,13 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     In wall time the reference holds y_d(0) until the loop's first tick, then t counts from it.
 
     The test is the controller: a subscriber of ``reference`` long before it publishes its
-    first ``controller/internals`` (a tick; published whatever its effort_output). Every sample
-    stamped before the tick came is y_d(0) exactly; every later one is y_d(stamp - t_0) with
-    one t_0, between the tick's publication and its arrival (a DDS hop). The subscription goes
-    once the trajectory runs. With ``start_with_loop: false`` the trajectory starts at the first
-    subscriber, without any tick.
+    first ``controller/internals`` (a tick; published whatever its effort_output). A message
+    is the samples of 21 steps, from its stamp to look_ahead_s (20 ms) ahead, a period (1 ms)
+    apart, 100 a second. Every sample of a message stamped before the tick came is y_d(0)
+    exactly; in every later one the sample of instant s is y_d(s - t_0), with one t_0 between
+    the tick's publication and its arrival (a DDS hop), and the stamps are t_0 + whole periods,
+    about 10 ms apart. The subscription goes once the trajectory runs. With
+    ``start_with_loop: false`` the trajectory starts at the first subscriber, without any tick.
     """
     reference_node = node_processes('reference', *REFERENCE)
     received = []
@@ -404,9 +409,13 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     tick = probe.node.create_publisher(JointState, 'controller/internals',
                                        ros_common.PUBLISHER_QOS)
-    probe.spin_until(lambda: len(received) >= 300, '300 samples before any tick')
-    held = [(list(m.points[0].positions), list(m.points[0].velocities)) for m in received]
-    assert held == [([0.0], [2.0 * math.pi])] * len(held), 'y_d moved before the loop closed'
+    probe.spin_until(lambda: len(received) >= 30, '30 messages before any tick')
+    period = timebase.NS_PER_S // 1000
+    for msg in received:
+        assert [ros_common.to_ns(point.time_from_start) for point in msg.points] == [
+            k * period for k in range(21)]
+        assert {(tuple(point.positions), tuple(point.velocities)) for point in msg.points} == {
+            ((0.0,), (2.0 * math.pi,))}, 'y_d moved before the loop closed'
     probe.spin_until(lambda: _subscribes(probe, '/controller/internals', 'reference'),
                      'its reader of the ticks')
 
@@ -414,16 +423,23 @@ def test_wall_time_reference_starts_when_the_loop_closes(node_processes, probe):
     tick.publish(JointState(name=['e'], position=[0.0]))
 
     def moving():
-        # Samples stamped after the tick, y_d moved: the next 300 messages the probe takes
-        # from its queue could still be samples held from before.
+        # Messages stamped after the tick, y_d moved: the next ones the probe takes from its
+        # queue could still be messages held from before.
         return [m for m in stamped_after(received, sent_ns) if m.points[0].positions[0] != 0.0]
 
-    probe.spin_until(lambda: len(moving()) >= 200, '200 samples of y_d moving after the tick')
+    probe.spin_until(lambda: len(moving()) >= 50, '50 messages of y_d moving after the tick')
     # Read within the first second, where t maps to y_d one to one.
-    starts = {stamp_ns(m) - _sine_t_ns(m) for m in moving()[:200]}
+    first = moving()[:50]
+    starts = {stamp_ns(m) + ros_common.to_ns(point.time_from_start) - _sine_t_ns(point)
+              for m in first for point in m.points}
     assert max(starts) - min(starts) <= 1000, sorted(starts)
     start_ns = min(starts)
     assert sent_ns <= start_ns <= sent_ns + 0.5 * timebase.NS_PER_S, (start_ns - sent_ns)
+    # On the grid of periods from t = 0 (start_ns is read off the samples, to a microsecond).
+    assert all(abs((stamp_ns(m) - start_ns + period // 2) % period - period // 2) <= 1000
+               for m in first)
+    steps = sorted(round((stamp_ns(b) - stamp_ns(a)) / period) for a, b in zip(first, first[1:]))
+    assert steps[len(steps) // 2] == 10, steps
     assert all(m.points[0].positions[0] == 0.0 for m in received if stamp_ns(m) < start_ns)
     probe.spin_until(lambda: not _subscribes(probe, '/controller/internals', 'reference'),
                      'the subscription to go', 10.0)

@@ -59,13 +59,14 @@ def reference_point(k: int) -> JointTrajectoryPoint:
     return point
 
 
-def write_run(path, scale: float = 1.0, chunk: int = 1) -> None:
+def write_run(path, scale: float = 1.0, chunk: int = 1, ahead: int = 0) -> None:
     """
     Write the synthetic run (see the module notes) with the error scaled by ``scale``.
 
     ``chunk`` > 1 sends the reference as the reference node does in lockstep: every ``chunk``
     ticks one message of the samples of the next ``chunk`` ticks, each point at the stamp +
-    its time_from_start.
+    its time_from_start; ``ahead`` more samples in each, as in wall time (the next message
+    replaces them).
     """
     with RecordingWriter(path, chunk_size=1 << 20) as writer:
         for topic, type_name in (('/state', 'sensor_msgs/msg/JointState'),
@@ -89,7 +90,7 @@ def write_run(path, scale: float = 1.0, chunk: int = 1) -> None:
             if k % chunk == 0:
                 reference = stamped(JointTrajectory(), k)
                 reference.joint_names = ['x']
-                for j in range(chunk):
+                for j in range(chunk + ahead):
                     point = reference_point(k + j)
                     point.time_from_start.nanosec = j * 1_000_000
                     reference.points.append(point)
@@ -168,6 +169,15 @@ def test_references_of_several_points_are_read_point_by_point(runs, tmp_path):
     assert several.values.keys() == one.values.keys()
     for name, values in one.values.items():
         assert np.array_equal(several.values[name], values), name
+    # Each with the samples of 10 ticks more, replaced by the next: a row per instant still.
+    overlapping = tmp_path / 'overlapping.mcap'
+    write_run(overlapping, chunk=10, ahead=10)
+    ahead = load(overlapping).series['reference']
+    ticks = int(DURATION_S * RATE_HZ)
+    assert len(ahead.t) == ticks + 10 and np.all(np.diff(ahead.t) > 0)
+    assert np.array_equal(ahead.t[:ticks], one.t)
+    for name, values in one.values.items():
+        assert np.array_equal(ahead.values[name][:ticks], values), name
     # Decoded from the schema (a big-endian recording), the same rows.
     message = stamped(JointTrajectory(joint_names=['x']), 5)
     for j in range(3):

@@ -9,8 +9,10 @@ Publishes ``reference`` (trajectory_msgs/JointTrajectory): joint_names = the pla
 (by their ``joints`` names);
 each point is the sample at header.stamp + its time_from_start, with positions = y_d,
 velocities = y_d', accelerations = y_d'' and, for order 3, effort = y_d''' (JointTrajectoryPoint
-has no jerk field); fields above ``order`` stay empty. In wall time a message is one point, at
-the stamp; in lockstep it is the samples of several steps.
+has no jerk field); fields above ``order`` stay empty. A message is the samples of several
+steps, a period of ``rate_hz`` apart: in wall time, ``publish_rate_hz`` times a second, from the
+current step to ``look_ahead_s`` ahead (each replaces the one before); in lockstep, on each
+``/clock``, those up to ``look_ahead_s`` ahead not published yet.
 
 The design notes are in ``docs/DESIGN.md``.
 """
@@ -69,6 +71,8 @@ class ReferenceNode(Node):
         # Whole periods, at least one: the next step's sample is always out.
         self._horizon_ns = self._period_ns * max(1, round(
             values['look_ahead_s'] * timebase.NS_PER_S / self._period_ns))
+        # Wall time: the samples in a message, from the current step to the look-ahead.
+        self._count = self._horizon_ns // self._period_ns + 1
         self._clock_ns: Optional[int] = None  # the latest /clock
         self._published_ns: Optional[int] = None  # the latest sample published ahead
         self._look_ahead = True
@@ -83,7 +87,14 @@ class ReferenceNode(Node):
                 self._loop_sub = self.create_subscription(
                     JointState, 'controller/internals', self._on_loop, ros_common.LATEST_QOS,
                     raw=True)
-            self.create_timer(1.0 / values['rate_hz'], self._on_timer)
+            publish_ns = timebase.period_ns(values['publish_rate_hz'])
+            if self._horizon_ns < publish_ns:
+                raise ConfigError(
+                    '%s: look_ahead_s: in wall time the samples of a message must last until '
+                    'the next: at least 1/publish_rate_hz = %g s (got %g s, %d periods of '
+                    'rate_hz)' % (sources.label, publish_ns / timebase.NS_PER_S,
+                                  values['look_ahead_s'], self._horizon_ns // self._period_ns))
+            self.create_timer(publish_ns / timebase.NS_PER_S, self._on_timer)
 
     def _message(self, count: int) -> cdr.JointTrajectoryWriter:
         """Return the message of ``count`` points, a period apart."""
@@ -95,12 +106,19 @@ class ReferenceNode(Node):
             self._messages[count] = message
         return message
 
-    def _publish(self, stamp_ns: int, t_ns: int, count: int = 1) -> None:
-        """Publish the samples of t_ns and the ``count - 1`` steps after it, stamped stamp_ns."""
+    def _publish(self, stamp_ns: int, t_ns: int, count: int = 1, moving: bool = True) -> None:
+        """
+        Publish the samples of t_ns and the ``count - 1`` steps after it, stamped stamp_ns.
+
+        Not ``moving``: every point is the sample of t_ns.
+        """
         message = self._message(count)
+        sample = self._reference.sample
+        point = None
         for k in range(count):
-            message.set_point(k, self._reference.sample(
-                timebase.seconds(t_ns + k * self._period_ns)))
+            if moving or point is None:
+                point = sample(timebase.seconds(t_ns + k * self._period_ns))
+            message.set_point(k, point)
         message.set_stamp(stamp_ns)
         self._publisher.publish(message.data())
 
@@ -141,7 +159,13 @@ class ReferenceNode(Node):
         """Wall time: the loop has ticked, so t = 0 is now (see the module notes)."""
         del data
         if self._start_ns is None:
-            self._start_ns = self.get_clock().now().nanoseconds
+            self._start_ns = now_ns = self.get_clock().now().nanoseconds
+            self._publish_ahead(now_ns)
+
+    def _publish_ahead(self, now_ns: int) -> None:
+        """Wall time: publish the samples from the step of ``now_ns`` to the look-ahead."""
+        t_ns = max(now_ns - self._start_ns, 0) // self._period_ns * self._period_ns
+        self._publish(self._start_ns + t_ns, t_ns, self._count)
 
     def _on_timer(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
@@ -152,14 +176,14 @@ class ReferenceNode(Node):
                 # y_d(0) until the first tick; none before the controller's internals are
                 # matched, so that the controller cannot tick unheard by this node.
                 if self._loop_sub.get_publisher_count() > 0:
-                    self._publish(now_ns, 0)
+                    self._publish(now_ns, 0, self._count, moving=False)
                 return
             self._start_ns = now_ns
         elif self._loop_sub is not None and self._drop_loop_sub:
             # Here rather than in its own callback, which the executor is still running.
             self.destroy_subscription(self._loop_sub)
             self._loop_sub = None
-        self._publish(now_ns, now_ns - self._start_ns)
+        self._publish_ahead(now_ns)
 
 
 def main(args: Optional[List[str]] = None) -> int:

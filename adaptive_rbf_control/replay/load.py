@@ -147,6 +147,31 @@ def trajectory_rows(sample: cdr.TrajectorySample):
             for point, offset_ns in zip(sample.points, sample.times_from_start)]
 
 
+class _TrajectoryRows:
+    """
+    The points of a trajectory topic as the controller follows them, one row per instant.
+
+    A message whose first instant falls within the one before's points replaces them from
+    there on (wall time: each carries the samples from its step on), so instants only go
+    forward; one before them (a new time base) or after is added.
+    """
+
+    def __init__(self, rows: list) -> None:
+        self._rows = rows
+        self._previous = 0  # rows of the message before, at the end of ``rows``
+
+    def take(self, log_time_ns: int, points: list) -> None:
+        rows = self._rows
+        if points and self._previous:
+            first = points[0][0]
+            start = len(rows) - self._previous
+            if rows[start][1][0] <= first <= rows[-1][1][0]:
+                while len(rows) > start and rows[-1][1][0] >= first:
+                    rows.pop()
+        rows.extend((log_time_ns, row) for row in points)
+        self._previous = len(points)
+
+
 def _from_decoded(role: str, message):
     """Return what :func:`joint_state_row` / :func:`trajectory_rows` give, from a decoded one."""
     stamp = message.header.stamp
@@ -183,13 +208,14 @@ def load(path) -> LoadedRun:
     rows: Dict[str, list] = {role: [] for role in ROLES}
     events = []
     decoders = {}
+    references = _TrajectoryRows(rows['reference'])
     for message in reader.messages(list(roles) + [PARAMETER_EVENTS]):
         role = roles.get(message.topic)
         if role is not None:
             try:
                 if role == 'reference':
-                    rows[role].extend((message.log_time_ns, row) for row in
-                                      trajectory_rows(cdr.joint_trajectory(message.data)))
+                    references.take(message.log_time_ns,
+                                    trajectory_rows(cdr.joint_trajectory(message.data)))
                 else:
                     rows[role].append((message.log_time_ns,
                                        joint_state_row(cdr.joint_state(message.data))))
@@ -205,8 +231,7 @@ def load(path) -> LoadedRun:
         if role is None:
             events.append((message.log_time_ns, decoded))
         elif role == 'reference':
-            rows[role].extend((message.log_time_ns, row)
-                              for row in _from_decoded(role, decoded))
+            references.take(message.log_time_ns, _from_decoded(role, decoded))
         else:
             rows[role].append((message.log_time_ns, _from_decoded(role, decoded)))
     reader.scan()
