@@ -1,5 +1,6 @@
 """The README's tables are what the code says: parameters, the paper's results, a wrong model."""
 
+import dataclasses
 import math
 from pathlib import Path
 import re
@@ -40,10 +41,33 @@ def numbers(cell: str) -> list:
 
 def agrees(shown: float, value: float) -> bool:
     """Return whether ``shown`` is ``value`` rounded to the README's two significant digits."""
+    return within(shown, [value])
+
+
+def within(shown: float, values) -> bool:
+    """Return whether ``shown`` is, to its two significant digits, within the ``values``."""
     if shown == 0.0:
-        return value == 0.0
+        return all(value == 0.0 for value in values)
     half_unit = 0.5 * 10.0 ** (math.floor(math.log10(abs(shown))) - 1)
-    return abs(shown - value) <= 1.02 * half_unit
+    return min(values) - 1.02 * half_unit <= shown <= max(values) + 1.02 * half_unit
+
+
+#: Laws whose closed loop is chaotic: a change in the last digit of x(0) moves their figures,
+#: so one run's digits are its machine's rounding (two_link_model_free's RMS e after 2 s of
+#: joint 2 over the perturbed runs: 9.0e-05 to 1.1e-04; one run: 9.1e-05 on an AMD CPU,
+#: 9.3e-05 on an Intel one). Their figures are checked to lie within what the runs give with
+#: x(0)[0] moved by k 1e-15, k = 0 .. PERTURBATIONS - 1.
+CHAOTIC_LAWS = ('model_free',)
+PERTURBATIONS = 8
+
+
+def perturbed(scenario, k: int):
+    """Return ``scenario`` with its first initial state moved by k 1e-15 (explicit x(0) only)."""
+    initial = list(scenario.simulator['initial_state'])
+    assert len(initial) > 1, '%s: give initial_state to perturb it' % scenario.name
+    initial[0] += k * 1e-15
+    return dataclasses.replace(scenario, simulator=dict(scenario.simulator,
+                                                        initial_state=initial))
 
 
 @pytest.mark.slow
@@ -57,15 +81,16 @@ def test_results_table_is_what_the_runs_give(name):
     """
     row = results_rows()[name]
     scenario = load_scenario(ROOT / 'config' / ('%s.yaml' % name))
-    result = run_offline(scenario)
-    summary = summarise(result, scenario.scenario['rms_after_s'],
-                        events=[time for time, _ in disturbance_events(scenario)],
-                        band=scenario.scenario['settling_band'])
-    assert row[1] == summary['law']
-    for shown, value in zip(numbers(row[2]), summary['rms']):
-        assert agrees(shown, value), (name, 'rms', shown, value)
-    for shown, value in zip(numbers(row[3]), summary['rms_after']):
-        assert agrees(shown, value), (name, 'rms_after', shown, value)
+    runs = [perturbed(scenario, k) for k in range(PERTURBATIONS)] if (
+        scenario.controller['law'] in CHAOTIC_LAWS) else [scenario]
+    summaries = [summarise(run_offline(run), run.scenario['rms_after_s'],
+                           events=[time for time, _ in disturbance_events(run)],
+                           band=run.scenario['settling_band']) for run in runs]
+    assert row[1] == summaries[0]['law']
+    for column, key in ((2, 'rms'), (3, 'rms_after')):
+        for j, shown in enumerate(numbers(row[column])):
+            values = [summary[key][j] for summary in summaries]
+            assert within(shown, values), (name, key, shown, values)
 
 
 def mismatch_rows() -> dict:
@@ -76,13 +101,20 @@ def mismatch_rows() -> dict:
 
 @pytest.mark.slow
 @pytest.mark.parametrize('name', sorted(mismatch_rows()))
-def test_mismatch_table_is_what_the_runs_give(name):
+def test_mismatch_table_is_what_the_runs_give(name, monkeypatch):
     """Every RMS of the model-mismatch table is what the offline runs give, with and without."""
-    from adaptive_rbf_control.paper import run_mismatch
+    from adaptive_rbf_control import paper
     row = mismatch_rows()[name]
-    [run] = run_mismatch([ROOT / 'config' / ('%s.yaml' % name)])
-    assert row[1] == run['law']
-    for shown, value in zip(numbers(row[2]), run['nominal']['rms_after']):
-        assert agrees(shown, value), (name, 'nominal', shown, value)
-    for shown, value in zip(numbers(row[3]), run['with_payload']['rms_after']):
-        assert agrees(shown, value), (name, 'with_payload', shown, value)
+    path = ROOT / 'config' / ('%s.yaml' % name)
+    runs = []
+    for k in range(PERTURBATIONS if load_scenario(path).controller['law'] in CHAOTIC_LAWS
+                   else 1):
+        if k:
+            monkeypatch.setattr(paper, 'load_scenario',
+                                lambda source, k=k: perturbed(load_scenario(source), k))
+        runs += paper.run_mismatch([path])
+    assert row[1] == runs[0]['law']
+    for column, key in ((2, 'nominal'), (3, 'with_payload')):
+        for j, shown in enumerate(numbers(row[column])):
+            values = [run[key]['rms_after'][j] for run in runs]
+            assert within(shown, values), (name, key, shown, values)
