@@ -16,7 +16,6 @@ each deadline of a 1 kHz grid, its tick intervals counted as the loop's.
 """
 
 import json
-import math
 import os
 from pathlib import Path
 import subprocess
@@ -122,21 +121,19 @@ def run_case(config: Path, load: str, duration_s: float, directory: Path,
     return summary
 
 
-def floor(duration_s: float, rate_hz: float = 1000.0, priority: int = 50) -> dict:
+def floor(duration_s: float, rate_hz: float = 1000.0) -> dict:
     """
     Tick a bare thread on a ``rate_hz`` grid for ``duration_s``; return its timing.
 
-    It takes SCHED_FIFO ``priority`` where the system allows it (``priority_taken`` says),
-    sleeps to each deadline and keeps the time it woke: ``missed_ticks`` by the loop's rule
-    (an interval of about k periods, or more than 1.5, misses k - 1), ``longest_interval_s``
-    and ``jitter_p999_s`` (|interval - period|), as the scenario's summary has them.
+    It takes the loop's default real-time options where the system allows them
+    (``priority_taken`` says whether it got none refused), sleeps to each deadline and keeps
+    the time it woke: ``missed_ticks`` by the loop's rule (an interval of about k periods, or
+    more than 1.5, misses k - 1), ``longest_interval_s`` and ``jitter_p999_s`` (|interval -
+    period|), as the scenario's summary has them.
     """
-    from adaptive_rbf_control import metrics
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        taken = True
-    except (OSError, AttributeError):
-        taken = False
+    from adaptive_rbf_control import metrics, parameters, realtime
+    outcome = realtime.apply(realtime.Options.of(parameters.defaults(parameters.REALTIME)))
+    taken = not outcome.refused
     period_ns = round(1e9 / rate_hz)
     ticks = max(2, int(duration_s * rate_hz))
     woke = np.zeros(ticks, dtype=np.int64)
@@ -163,10 +160,7 @@ def run_floor(load: str, duration_s: float) -> dict:
                               timeout=duration_s + CASE_SLACK_S)
     if done.returncode != 0:
         raise RuntimeError('floor failed (%d): %s' % (done.returncode, done.stderr[-2000:]))
-    found = json.loads(done.stdout)
-    if not math.isfinite(found['longest_interval_s']):
-        raise RuntimeError('floor: no interval measured')
-    return found
+    return json.loads(done.stdout)
 
 
 def command(node: str, name: str, value: str) -> dict:

@@ -39,11 +39,6 @@ def numbers(cell: str) -> list:
         if cell != '-' else []
 
 
-def agrees(shown: float, value: float) -> bool:
-    """Return whether ``shown`` is ``value`` rounded to the README's two significant digits."""
-    return within(shown, [value])
-
-
 def within(shown: float, values) -> bool:
     """Return whether ``shown`` is, to its two significant digits, within the ``values``."""
     if shown == 0.0:

@@ -113,12 +113,9 @@ class ReferenceNode(Node):
         Not ``moving``: every point is the sample of t_ns.
         """
         message = self._message(count)
-        sample = self._reference.sample
-        point = None
+        step_ns = self._period_ns if moving else 0
         for k in range(count):
-            if moving or point is None:
-                point = sample(timebase.seconds(t_ns + k * self._period_ns))
-            message.set_point(k, point)
+            message.set_point(k, self._reference.sample(timebase.seconds(t_ns + k * step_ns)))
         message.set_stamp(stamp_ns)
         self._publisher.publish(message.data())
 
