@@ -162,25 +162,14 @@ class ReferenceHold:
         self._shift = shift
         self._by_instant = by_instant
         self._max_points = max_points
+        self.point: Optional[Fields] = None
+        self.point_ns = -1
+        self.last_point: Optional[Fields] = None
+        self.last_ns = -1
         self.held: Dict[int, np.ndarray] = {}
+        self._until_ns = -1  # the latest instant held so far
         self._points: Sequence[Fields] = ()  # the latest message's, and their instants
         self._instants: List[int] = []
-
-    @property
-    def point(self) -> Optional[Fields]:
-        return self._points[0] if self._points else None
-
-    @property
-    def point_ns(self) -> int:
-        return self._instants[0] if self._points else -1
-
-    @property
-    def last_point(self) -> Optional[Fields]:
-        return self._points[-1] if self._points else None
-
-    @property
-    def last_ns(self) -> int:
-        return self._instants[-1] if self._points else -1
 
     def add(self, stamp_ns: int, times_from_start: Sequence[int],
             points: Sequence[Fields]) -> int:
@@ -190,16 +179,27 @@ class ReferenceHold:
         By instant, points at instants held already, or passed, are skipped: the reference
         node sending steps again. Otherwise the message replaces the one before.
         """
-        instants = [stamp_ns + offset for offset in times_from_start]
-        if self._by_instant:
-            held, until_ns = self.held, self.last_ns
-            for t_ns, fields in zip(instants, points):
-                if t_ns > until_ns:
+        first_ns = stamp_ns + times_from_start[0]
+        self.point = points[0]
+        self.point_ns = first_ns
+        self.last_point = points[-1]
+        self.last_ns = stamp_ns + times_from_start[-1]
+        if not self._by_instant:
+            if len(points) > 1:
+                self._points = points
+                self._instants = [stamp_ns + offset for offset in times_from_start]
+            else:
+                self._points = ()
+        else:
+            held = self.held
+            for offset, fields in zip(times_from_start, points):
+                t_ns = stamp_ns + offset
+                if t_ns > self._until_ns:
                     held[t_ns] = self._shift.array(fields, 0).copy()
+            self._until_ns = stamp_ns + times_from_start[-1]
             while len(held) > self._max_points:
                 del held[next(iter(held))]
-        self._points, self._instants = points, instants
-        return instants[0]
+        return first_ns
 
     def drop_before(self, t_ns: int) -> bool:
         """Drop the points before ``t_ns`` (states never go back); say if one is held at it."""
@@ -210,22 +210,29 @@ class ReferenceHold:
 
     def covers(self, t_ns: int) -> bool:
         """Tell whether the latest message reaches the instant ``t_ns``."""
-        return bool(self._points) and self.last_ns >= t_ns
+        return self.point is not None and self.last_ns >= t_ns
 
     def moved_to(self, t_ns: int) -> np.ndarray:
         """
         Return the latest message's point for the instant ``t_ns``, moved to it.
 
-        In wall time the point is the latest at or before ``t_ns`` (the first, if all are
-        after); by instant, the first. It is moved by :class:`TaylorShift`.
+        The point is the latest at or before ``t_ns`` (the first, if all are after), moved by
+        :class:`TaylorShift`.
         """
-        k = 0 if self._by_instant else max(bisect.bisect_right(self._instants, t_ns) - 1, 0)
+        if not self._points:
+            return self._shift.array(self.point, t_ns - self.point_ns)
+        k = max(bisect.bisect_right(self._instants, t_ns) - 1, 0)
         return self._shift.array(self._points[k], t_ns - self._instants[k])
 
     def clear(self) -> None:
         """Forget every point: a new time base."""
+        self.point = None
+        self.point_ns = -1
+        self.last_point = None
+        self.last_ns = -1
         self.held.clear()
-        self._points, self._instants = (), []
+        self._until_ns = -1
+        self._points = ()
 
 
 def _polynomial(coefficients: Sequence[float], s: float) -> float:
